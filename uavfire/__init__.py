@@ -1,0 +1,24 @@
+"""uavfire: MuJoCo quadrotor teams monitoring wildfires, and the RL stack that trains them."""
+
+import os
+
+# Off-screen rendering defaults to EGL (hardware on a GPU, Mesa in software on a CPU);
+# set before MuJoCo or dm_control pick a GL backend.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+from uavfire.env import FireParallelEnv, FireTeamEnv, TeamEnv, parallel_env, register_gymnasium_ids  # noqa: E402
+from uavfire.scenarios import SCENARIOS, Scenario, get_scenario  # noqa: E402
+
+register_gymnasium_ids()
+
+__all__ = [
+    "SCENARIOS",
+    "FireParallelEnv",
+    "FireTeamEnv",
+    "Scenario",
+    "TeamEnv",
+    "get_scenario",
+    "parallel_env",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,63 @@
+"""The dynamics plug-in seam: a drone model's MJCF, its controller and its parameters.
+
+A plug-in turns the policy's velocity setpoints into actuator commands every
+physics step.  Changing the plug-in changes nothing else in the package: the
+scene attaches ``mjcf_path`` once per drone, and the environment only calls
+``bind`` once and ``apply`` every physics step.
+"""
+
+from __future__ import annotations
+
+import abc
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+
+class DroneDynamics(abc.ABC):
+    """Interface of a drone model with its low-level controller."""
+
+    #: Registry name, e.g. ``"f450"``.
+    name: str
+    #: MJCF file of one drone; must define a free body named ``drone`` with a
+    #: ``collision_box`` geom and a ``hover`` keyframe.
+    mjcf_path: Path
+    #: Largest horizontal speed setpoint (m/s) that a full command asks for.
+    max_horizontal_speed: float
+    #: Largest vertical speed setpoint (m/s).
+    max_vertical_speed: float
+
+    @abc.abstractmethod
+    def bind(self, model: mujoco.MjModel, prefixes: list[str], root_joints: list[int]) -> None:
+        """Look up indices and read mass properties of the drones.
+
+        ``prefixes`` are the drones' MJCF name scopes (``"drone_0/"``), ``root_joints``
+        the ids of their free joints.
+        """
+
+    @abc.abstractmethod
+    def reset(self, data: mujoco.MjData) -> None:
+        """Clear controller state at the start of an episode."""
+
+    @abc.abstractmethod
+    def apply(self, data: mujoco.MjData, velocity_setpoints: np.ndarray) -> None:
+        """Write actuator commands (and any external forces) for one physics step.
+
+        ``velocity_setpoints`` is (num_drones, 3), world frame, m/s.
+        """
+
+    def setpoints_from_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Normalised actions in [-1, 1]^3 → velocity setpoints (m/s), world frame.
+
+        The horizontal part is clipped to the unit disk, so a full command in any
+        horizontal direction asks for ``max_horizontal_speed``.
+        """
+        actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        horizontal = actions[:, :2]
+        norm = np.linalg.norm(horizontal, axis=1, keepdims=True)
+        horizontal = horizontal / np.maximum(norm, 1.0)
+        return np.concatenate(
+            [horizontal * self.max_horizontal_speed, actions[:, 2:3] * self.max_vertical_speed],
+            axis=1,
+        )

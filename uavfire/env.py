@@ -1,0 +1,360 @@
+"""Environments over the task: the array core, its PettingZoo and Gymnasium faces.
+
+``FireTeamEnv`` — the core: arrays in, arrays out, one row per drone.  The SB3
+VecEnv adapter (``uavfire.agents.vec_env``) uses it directly.
+
+``FireParallelEnv`` — PettingZoo ``ParallelEnv``, one agent per drone
+(``drone_0 … drone_{N-1}``); made by ``uavfire.parallel_env``.
+
+``TeamEnv`` — Gymnasium, the whole team as one agent (observations and actions
+concatenated, reward the team's sum); ids ``uavfire/Scenario1-v0`` … ``-6-v0``.
+
+Spec (all faces)
+----------------
+Action, per drone: ``Box(-1, 1, (3,))``, a normalised velocity setpoint in the world
+frame.  x–y is clipped to the unit disk and scaled to the plug-in's top horizontal
+speed (10 m/s for the F450), z to its top vertical speed (3 m/s).  The cascaded
+controller tracks it every 5 ms physics step; the policy acts every 0.1 s.  Out-of-range
+actions are clipped; NaN or inf raises ``ValueError``.
+
+Observation, per drone: ``Box(0, 1, (10 + 4·12,))`` = 58 floats for the default 12
+fire slots; table in ``uavfire.observation``.
+
+Reward, per drone: the sum of the terms of ``uavfire.reward`` (table there), reported
+weighted in ``infos[agent]["reward_terms"]``::
+
+    R = 1.5·norm(proximity) + 1.2·norm(exploration) − 1e-6·norm(energy)
+        − 0.5·edge + 0.1·movement − 0.1·stationary + 5·discovery
+        + 0.2·lateral + 0.2·optimal − 10·collision
+
+norm: Welford mean/variance, active after 2,000 drone transitions.  Proximity is a
+Gaussian (σ 1 m) on the horizontal box-to-fire-surface distance around d* = 1 m,
+minus a ramp inside the curriculum's safety margin (0.5 + max(0, 5 − c)·0.1 m).
+
+Start: drones level and at rest at the scenario's spawn points (jitter ≤ 0.5 m),
+altitude 3 m; fires per the scenario.
+
+Episode end: ``terminated`` when any drone's box touches a fire or the arena's
+floor, walls or ceiling, or a random crash hits (scenario 5); ``truncated`` after
+``max_steps`` (300) steps.  The whole team ends together.
+
+Info, per drone: ``distance_to_fire`` (m), ``crash`` (None, "fire", "boundary",
+"random"; the team's cause), ``crashed`` (this drone), ``fires_seen`` and
+``tiles_viewed`` (team totals), ``reward_terms``, ``curriculum_level``, ``step``.
+
+Arguments: ``scenario`` (1…6), ``num_drones`` (1…16), ``seed``, ``render_mode``
+(``"rgb_array"`` or None), and overrides: any field of ``uavfire.scenarios.Scenario``,
+``uavfire.task.TaskConfig`` or ``uavfire.reward.RewardConfig`` (e.g. ``max_steps``,
+``spread_probability``, ``crash_probability``, ``disabled_rewards``).  Unknown names
+raise ``TypeError``.
+
+Version history: v0 — first release.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from uavfire import observation as obs_layout
+from uavfire.dynamics import load_dynamics
+from uavfire.reward import RewardConfig, reward_fields
+from uavfire.scenarios import get_scenario, scenario_fields
+from uavfire.scene import ArenaPhysics, SceneSpec
+from uavfire.task import FireMonitoringTask, TaskConfig, task_fields
+
+RENDER_MODES = ("rgb_array",)
+
+
+def split_overrides(overrides: dict[str, Any]) -> tuple[dict, dict, dict]:
+    """Route flat overrides to (scenario, task, reward) fields; unknown names raise."""
+    scenario, task, reward = {}, {}, {}
+    owners = (
+        (scenario_fields(), scenario),
+        (task_fields(), task),
+        (reward_fields(), reward),
+    )
+    unknown = []
+    for name, value in overrides.items():
+        for fields, target in owners:
+            if name in fields:
+                target[name] = value
+                break
+        else:
+            unknown.append(name)
+    if unknown:
+        allowed = sorted(scenario_fields() + task_fields() + reward_fields())
+        raise TypeError(f"unknown override(s) {sorted(unknown)}; allowed: {allowed}")
+    return scenario, task, reward
+
+
+class FireTeamEnv:
+    """The array core: one row per drone."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: int,
+        *,
+        num_drones: int = 2,
+        seed: int | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        base = get_scenario(scenario)
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        if isinstance(num_drones, bool) or not isinstance(num_drones, (int, np.integer)):
+            raise ValueError(f"num_drones must be an int in 1..16, got {num_drones!r}")
+        scenario_overrides, task_overrides, reward_overrides = split_overrides(overrides)
+        self.scenario = base.with_overrides(**scenario_overrides)
+        self.config = TaskConfig(**task_overrides)
+        self.reward_config = RewardConfig(**reward_overrides)
+        self.num_drones = int(num_drones)
+        self.render_mode = render_mode
+        self.overrides = dict(overrides)
+        spec = SceneSpec(
+            num_drones=self.num_drones,
+            fire_pool_size=self.config.fire_pool_size,
+            fire_radius=self.scenario.fire_radius,
+            fire_height=self.scenario.fire_height,
+        )
+        self.physics = ArenaPhysics(spec, load_dynamics(self.config.dynamics))
+        self.task = FireMonitoringTask(self.scenario, self.config, self.reward_config, self.physics)
+        self.observation_size = obs_layout.observation_size(self.config.max_visible_fires)
+        self._rng = np.random.default_rng(seed)
+        self._renderer = None
+        self._needs_reset = True
+
+    # ----------------------------------------------------------------- api
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, list[dict]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.task.initialize_episode(self.physics, self._rng)
+        self._needs_reset = False
+        if self._renderer is not None:
+            self._renderer.reset()
+        obs = self.task.get_observation(self.physics)
+        distance, _ = self.task.fire_distances(self.physics.drone_positions())
+        return obs, self._infos(distance, {})
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, bool, list[dict]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
+        setpoints = self.task.before_step(actions, self.physics)
+        touched_fire, touched_boundary = self.physics.advance(setpoints, self.task.n_substeps)
+        self.task.after_step(self.physics, touched_fire, touched_boundary, self._rng)
+        obs = self.task.get_observation(self.physics)
+        rewards, terms = self.task.get_reward()
+        terminated = self.task.get_termination() is not None
+        truncated = not terminated and self.task.step_count >= self.config.max_steps
+        self._needs_reset = terminated or truncated
+        if self._renderer is not None:
+            self._renderer.record()
+        return obs, rewards.copy(), terminated, truncated, self._infos(self.task.last_distance, terms)
+
+    def _infos(self, distance: np.ndarray, terms: dict[str, np.ndarray]) -> list[dict]:
+        task = self.task
+        return [
+            {
+                "distance_to_fire": float(distance[i]),
+                "crash": task.crash,
+                "crashed": bool(task.crashed[i]),
+                "fires_seen": task.fires_seen,
+                "tiles_viewed": task.tiles_viewed,
+                "reward_terms": {name: float(value[i]) for name, value in terms.items()},
+                "curriculum_level": task.level,
+                "step": task.step_count,
+            }
+            for i in range(self.num_drones)
+        ]
+
+    def snapshot(self) -> dict[str, Any]:
+        """The state a figure or a test needs, as plain arrays."""
+        fires = self.task.fires
+        lit = fires.lit_centres().copy()
+        return {
+            "drone_positions": self.physics.drone_positions().copy(),
+            "fire_centers": lit,
+            "fire_radii": np.full(len(lit), fires.radius),
+            "fires_known": self.task.known[fires.lit].copy(),
+            "step": self.task.step_count,
+            "curriculum_level": self.task.level,
+            "safety_margin": self.task.safety_margin,
+        }
+
+    def set_curriculum_level(self, level: int) -> None:
+        self.task.set_curriculum_level(level)
+
+    @property
+    def reward_predictor(self):
+        """APE2's immediate-reward predictor: ``(obs (B, D), actions (B, 3)) → (B,)``."""
+        return self.task.predictor
+
+    def state_dict(self) -> dict:
+        """What a checkpoint must keep: the reward normaliser and the curriculum level."""
+        return {"reward": self.task.reward.state_dict(), "curriculum_level": self.task.level}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.task.reward.load_state_dict(state["reward"])
+        self.set_curriculum_level(state["curriculum_level"])
+
+    def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
+        from uavfire.render import SceneRenderer
+
+        if self._renderer is None or self._renderer.size != (width, height):
+            self._renderer = SceneRenderer(self, width=width, height=height)
+        return self._renderer.render(camera)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class FireParallelEnv(ParallelEnv):
+    """PettingZoo face: one agent per drone.  See the module docstring for the spec."""
+
+    metadata = {"name": "uavfire_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
+
+    def __init__(
+        self,
+        scenario: int,
+        *,
+        num_drones: int = 2,
+        seed: int | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        self.core = FireTeamEnv(
+            scenario, num_drones=num_drones, seed=seed, render_mode=render_mode, **overrides
+        )
+        self.render_mode = render_mode
+        self.possible_agents = [f"drone_{i}" for i in range(self.core.num_drones)]
+        self.agents: list[str] = []
+        self._observation_space = gym.spaces.Box(0.0, 1.0, (self.core.observation_size,), np.float32)
+        self._action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    @functools.cache  # noqa: B019 - spaces must be the same object per agent
+    def observation_space(self, agent: str) -> gym.spaces.Box:
+        return self._observation_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> gym.spaces.Box:
+        return self._action_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.core.reset(seed)
+        self.agents = list(self.possible_agents)
+        return self._per_agent(obs), self._per_agent(infos)
+
+    def step(self, actions: dict[str, np.ndarray]):
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions missing for agents {missing}")
+        batch = np.stack([np.asarray(actions[a], dtype=np.float64).reshape(3) for a in self.possible_agents])
+        obs, rewards, terminated, truncated, infos = self.core.step(batch)
+        out = (
+            self._per_agent(obs),
+            {a: float(rewards[i]) for i, a in enumerate(self.possible_agents)},
+            {a: terminated for a in self.possible_agents},
+            {a: truncated for a in self.possible_agents},
+            self._per_agent(infos),
+        )
+        if terminated or truncated:
+            self.agents = []
+        return out
+
+    def _per_agent(self, rows) -> dict[str, Any]:
+        return {a: rows[i] for i, a in enumerate(self.possible_agents)}
+
+    def snapshot(self) -> dict[str, Any]:
+        return self.core.snapshot()
+
+    def set_curriculum_level(self, level: int) -> None:
+        self.core.set_curriculum_level(level)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        return self.core.render()
+
+    def close(self) -> None:
+        self.core.close()
+
+
+class TeamEnv(gym.Env):
+    """Gymnasium face: the team as one agent.  See the module docstring for the spec."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(
+        self, scenario: int, *, num_drones: int = 2, render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        self.core = FireTeamEnv(scenario, num_drones=num_drones, render_mode=render_mode, **overrides)
+        self.render_mode = render_mode
+        n = self.core.num_drones
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (n * self.core.observation_size,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (n * 3,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None and not hasattr(self, "_seeded"):
+            seed = int(self.np_random.integers(2**31))
+        self._seeded = True
+        obs, infos = self.core.reset(seed)
+        return obs.reshape(-1), self._team_info(infos)
+
+    def step(self, action: np.ndarray):
+        obs, rewards, terminated, truncated, infos = self.core.step(
+            np.asarray(action, dtype=np.float64).reshape(self.core.num_drones, 3)
+        )
+        return obs.reshape(-1), float(rewards.sum()), terminated, truncated, self._team_info(infos)
+
+    @staticmethod
+    def _team_info(infos: list[dict]) -> dict[str, Any]:
+        terms: dict[str, float] = {}
+        for info in infos:
+            for name, value in info["reward_terms"].items():
+                terms[name] = terms.get(name, 0.0) + value
+        first = infos[0]
+        return {
+            "crash": first["crash"],
+            "fires_seen": first["fires_seen"],
+            "tiles_viewed": first["tiles_viewed"],
+            "distance_to_fire": min(info["distance_to_fire"] for info in infos),
+            "reward_terms": terms,
+            "drones": infos,
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        return self.core.render()
+
+    def close(self) -> None:
+        self.core.close()
+
+
+def parallel_env(
+    scenario: int,
+    *,
+    num_drones: int = 2,
+    seed: int | None = None,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> FireParallelEnv:
+    """The PettingZoo ``ParallelEnv`` of a scenario (1…6).  See ``uavfire.env``."""
+    return FireParallelEnv(scenario, num_drones=num_drones, seed=seed, render_mode=render_mode, **overrides)
+
+
+def register_gymnasium_ids() -> None:
+    for number in range(1, 7):
+        env_id = f"uavfire/Scenario{number}-v0"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="uavfire.env:TeamEnv", kwargs={"scenario": number})

@@ -1,0 +1,374 @@
+"""The paper's shaped reward: ten switchable components, Welford normalisation.
+
+Paper, sections "Reward Components" and "Replay and Normalization"::
+
+    R = 1.5·prox + 1.2·expl − 1e-6·energy + move − edge + discover
+        (+ stationary, lateral, optimal terms; cells regenerate)
+
+Every term is computed per drone, vectorised over drones, and reported weighted
+(after normalisation) under its name; the reward is exactly their sum.
+
+===========  ==================================================================  ==========
+term         raw value (per drone, per control step)                             weight
+===========  ==================================================================  ==========
+proximity    exp(−(d − d*)² / 2σ²) − danger·(m − d)/m if d < m; d: horizontal      1.5, Welford
+             distance from the drone's box to the nearest fire surface (m),
+             m: the curriculum's safety margin
+exploration  value in [0, 1] of the grid cell under the drone; the visit resets     1.2, Welford
+             the cell to 0 (shared by the team, split between drones in a cell)
+energy       max(0, ‖aₜ − aₜ₋₁‖² − EMA baseline) of the normalised action          −1e-6, Welford
+edge         clip(1 − (distance of the box to the nearest arena face) / margin)   −edge_penalty
+movement     1 if the drone moved more than 0.75 m this step                       movement_bonus
+stationary   1 if it moved less than 0.75 m                                        −stationary_penalty
+discovery    number of fires it is first in the team to see                         discovery_bonus
+lateral      tangential displacement around the nearest fire / max step,          lateral_bonus
+             within ``lateral_range`` of its surface
+optimal      1 if |d − d*| ≤ ``optimal_tolerance``                                  optimal_bonus
+collision    1 if its box touched a fire or the arena's bounds                      −collision_penalty
+===========  ==================================================================  ==========
+
+``regeneration`` is the tenth component, a mechanism: cells regrow by
+``regeneration_rate`` per step up to 1.  Disabling it leaves visited cells at 0.
+Disabling any other component makes its term exactly 0.  ``collision`` is the
+terminal penalty and is not one of the ablation's ten.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavfire import observation as obs_layout
+
+COMPONENTS = (
+    "proximity",
+    "exploration",
+    "energy",
+    "edge",
+    "movement",
+    "stationary",
+    "discovery",
+    "lateral",
+    "optimal",
+    "regeneration",
+)
+TERMS = (
+    "proximity",
+    "exploration",
+    "energy",
+    "edge",
+    "movement",
+    "stationary",
+    "discovery",
+    "lateral",
+    "optimal",
+    "collision",
+)
+NORMALISED = ("proximity", "exploration", "energy")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and shapes of the reward terms.  Paper values are marked; the rest are
+    choices (the paper gives no number) with the reason beside them."""
+
+    proximity_weight: float = 1.5
+    """Paper, "Replay and Normalization"."""
+    exploration_weight: float = 1.2
+    """Paper, "Replay and Normalization"."""
+    energy_weight: float = 1e-6
+    """Paper, "Replay and Normalization"."""
+    optimal_distance: float = 1.0
+    """d*, metres from the fire surface.  The paper's Figure 4 converges to ~1.0."""
+    proximity_sigma: float = 1.0
+    """Gaussian width, metres: the reward is still 0.6 at d* ± 1 m, 0.01 at d* ± 3 m."""
+    danger_penalty: float = 1.0
+    """Raw proximity lost at the fire surface inside the safety margin (linear ramp)."""
+    base_margin: float = 0.5
+    """Curriculum: safety_margin = base_margin + max(0, 5 − c)·0.1 (paper).  0.5 keeps
+    the danger zone inside d* at every level (0.9 at level 1)."""
+    curriculum_step: float = 0.1
+    """Paper, curriculum equation."""
+    normalize_after: int = 2000
+    """Welford normalisation starts after this many drone transitions (paper)."""
+    regeneration_rate: float = 0.01
+    """Cell value regained per step: a visited cell is full again after 100 steps,
+    a third of an episode, so revisits pay but a new cell pays more."""
+    cell_size: float = 1.0
+    """Exploration grid cell edge, metres (200 cells on the 20 × 10 floor)."""
+    energy_ema: float = 0.05
+    """Smoothing of the energy baseline (an EMA of ‖Δa‖² with a ~20-step memory)."""
+    edge_margin: float = 1.0
+    """Distance from an arena face (floor and ceiling included) where the penalty starts."""
+    edge_penalty: float = 0.5
+    movement_threshold: float = 0.75
+    """Paper, "Movement bonus": metres per step."""
+    movement_bonus: float = 0.1
+    """"Small bonus" (paper): a tenth of the proximity peak."""
+    stationary_penalty: float = 0.1
+    """"Mild penalty" (paper), symmetric with the bonus."""
+    discovery_bonus: float = 5.0
+    """Once per fire: worth ~3 steps of full proximity, enough to seek out fires."""
+    lateral_range: float = 3.0
+    """Lateral patrol pays within this distance of the nearest fire surface."""
+    lateral_bonus: float = 0.2
+    optimal_tolerance: float = 0.5
+    """|d − d*| within this earns the optimal-distance bonus."""
+    optimal_bonus: float = 0.2
+    collision_penalty: float = 10.0
+    """Terminal penalty for touching a fire or the arena's bounds."""
+    disabled_rewards: tuple[str, ...] = ()
+    """Ablation: components (any of ``COMPONENTS``) switched off."""
+
+    def __post_init__(self) -> None:
+        disabled = tuple(self.disabled_rewards)
+        object.__setattr__(self, "disabled_rewards", disabled)
+        unknown = [name for name in disabled if name not in COMPONENTS]
+        if unknown:
+            raise ValueError(f"unknown reward component(s) {unknown}; valid: {list(COMPONENTS)}")
+        if self.proximity_sigma <= 0 or self.cell_size <= 0 or self.edge_margin <= 0:
+            raise ValueError("proximity_sigma, cell_size and edge_margin must be > 0")
+        if not 0 < self.energy_ema <= 1:
+            raise ValueError(f"energy_ema must lie in (0, 1], got {self.energy_ema}")
+
+    def enabled(self, name: str) -> bool:
+        return name not in self.disabled_rewards
+
+    def safety_margin(self, level: int) -> float:
+        """Paper: base_margin + max(0, 5 − c)·0.1, c the curriculum level 1…5."""
+        return self.base_margin + max(0, 5 - level) * self.curriculum_step
+
+
+def reward_fields() -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(RewardConfig))
+
+
+class WelfordNormalizer:
+    """Online mean/variance per component (Welford, 1962); normalises once
+    ``count ≥ start_after``, passes values through before that."""
+
+    def __init__(self, size: int, start_after: int) -> None:
+        self.start_after = start_after
+        self.count = 0
+        self.mean = np.zeros(size)
+        self.m2 = np.zeros(size)
+
+    def update(self, rows: np.ndarray) -> None:
+        for row in np.atleast_2d(rows):
+            self.count += 1
+            delta = row - self.mean
+            self.mean += delta / self.count
+            self.m2 += delta * (row - self.mean)
+
+    @property
+    def variance(self) -> np.ndarray:
+        return self.m2 / max(self.count - 1, 1)
+
+    def normalize(self, rows: np.ndarray) -> np.ndarray:
+        if self.count < self.start_after:
+            return rows
+        return (rows - self.mean) / np.sqrt(self.variance + 1e-8)
+
+    def state_dict(self) -> dict:
+        return {"count": self.count, "mean": self.mean.tolist(), "m2": self.m2.tolist()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.count = int(state["count"])
+        self.mean = np.array(state["mean"], dtype=np.float64)
+        self.m2 = np.array(state["m2"], dtype=np.float64)
+
+
+class ExplorationGrid:
+    """Regenerating cell values on the x–y plane, shared by the team."""
+
+    def __init__(self, size_xy: tuple[float, float], cell_size: float, rate: float) -> None:
+        self.shape = (int(np.ceil(size_xy[0] / cell_size)), int(np.ceil(size_xy[1] / cell_size)))
+        self.cell_size = cell_size
+        self.rate = rate
+        self.values = np.ones(self.shape)
+        self.visited = np.zeros(self.shape, dtype=bool)
+
+    def reset(self) -> None:
+        self.values[:] = 1.0
+        self.visited[:] = False
+
+    def cells(self, positions: np.ndarray) -> np.ndarray:
+        """Cell indices (N, 2) under positions (N, ≥2), clipped to the grid."""
+        index = np.floor(positions[:, :2] / self.cell_size).astype(int)
+        return np.clip(index, 0, np.array(self.shape) - 1)
+
+    def regenerate(self) -> None:
+        np.minimum(self.values + self.rate, 1.0, out=self.values)
+
+    def visit(self, cells: np.ndarray) -> np.ndarray:
+        """Pay each drone its cell's value (split between drones sharing a cell), reset it."""
+        flat = np.ravel_multi_index(cells.T, self.shape)
+        sharers = np.bincount(flat, minlength=self.values.size)[flat]
+        payout = self.values.ravel()[flat] / sharers
+        self.values.ravel()[flat] = 0.0
+        self.visited.ravel()[flat] = True
+        return payout
+
+    @property
+    def tiles_viewed(self) -> int:
+        return int(self.visited.sum())
+
+
+@dataclass
+class StepInputs:
+    """What the reward needs from one control step, per drone (N rows)."""
+
+    positions: np.ndarray  # (N, 3) m
+    previous_positions: np.ndarray  # (N, 3) m
+    actions: np.ndarray  # (N, 3) normalised, as executed
+    distance_to_fire: np.ndarray  # (N,) m, box to nearest lit fire surface
+    nearest_fire_centre: np.ndarray  # (N, 2) m
+    discoveries: np.ndarray  # (N,) fires this drone is first to see
+    collided: np.ndarray  # (N,) bool: touched a fire or the bounds
+    safety_margin: float  # m
+    max_step_length: float  # m per step at full command
+    box_half_extent: float  # m
+    arena_size: np.ndarray  # (3,) m
+
+
+class RewardModel:
+    """Computes the ten-component reward for a team, one control step at a time."""
+
+    def __init__(self, config: RewardConfig, num_drones: int, arena_size: np.ndarray) -> None:
+        self.config = config
+        self.num_drones = num_drones
+        rate = config.regeneration_rate if config.enabled("regeneration") else 0.0
+        self.grid = ExplorationGrid(tuple(arena_size[:2]), config.cell_size, rate)
+        self.normalizer = WelfordNormalizer(len(NORMALISED), config.normalize_after)
+        self.previous_actions = np.zeros((num_drones, 3))
+        self.energy_baseline = np.zeros(num_drones)
+
+    def reset_episode(self) -> None:
+        """New episode: full grid, no previous action.  The normaliser carries on."""
+        self.grid.reset()
+        self.previous_actions[:] = 0.0
+        self.energy_baseline[:] = 0.0
+
+    def proximity_raw(self, distance: np.ndarray, margin: float) -> np.ndarray:
+        c = self.config
+        return proximity_shape(distance, margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty)
+
+    def compute(self, step: StepInputs) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        c = self.config
+        n = self.num_drones
+        distance = step.distance_to_fire
+
+        proximity = self.proximity_raw(distance, step.safety_margin)
+        self.grid.regenerate()
+        exploration = self.grid.visit(self.grid.cells(step.positions))
+        change = np.sum((step.actions - self.previous_actions) ** 2, axis=1)
+        energy = np.maximum(change - self.energy_baseline, 0.0)
+        self.energy_baseline += c.energy_ema * (change - self.energy_baseline)
+        self.previous_actions = step.actions.copy()
+
+        raw = np.stack([proximity, exploration, energy], axis=1)
+        self.normalizer.update(raw)
+        normalised = self.normalizer.normalize(raw)
+
+        half = step.box_half_extent
+        to_faces = np.concatenate([step.positions - half, step.arena_size - step.positions - half], axis=1)
+        edge = np.clip(1.0 - to_faces.min(axis=1) / c.edge_margin, 0.0, 1.0)
+        displacement = step.positions - step.previous_positions
+        moved = np.linalg.norm(displacement, axis=1)
+
+        radial = step.previous_positions[:, :2] - step.nearest_fire_centre
+        radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+        planar = displacement[:, :2]
+        tangential = planar - np.sum(planar * radial, axis=1, keepdims=True) * radial
+        lateral = np.where(
+            distance <= c.lateral_range,
+            np.minimum(np.linalg.norm(tangential, axis=1) / step.max_step_length, 1.0),
+            0.0,
+        )
+
+        terms = {
+            "proximity": c.proximity_weight * normalised[:, 0],
+            "exploration": c.exploration_weight * normalised[:, 1],
+            "energy": -c.energy_weight * normalised[:, 2],
+            "edge": -c.edge_penalty * edge,
+            "movement": c.movement_bonus * (moved > c.movement_threshold),
+            "stationary": -c.stationary_penalty * (moved < c.movement_threshold),
+            "discovery": c.discovery_bonus * step.discoveries.astype(np.float64),
+            "lateral": c.lateral_bonus * lateral,
+            "optimal": c.optimal_bonus * (np.abs(distance - c.optimal_distance) <= c.optimal_tolerance),
+            "collision": -c.collision_penalty * step.collided.astype(np.float64),
+        }
+        zero = np.zeros(n)
+        terms = {
+            name: (value.astype(np.float64) if name == "collision" or c.enabled(name) else zero)
+            for name, value in terms.items()
+        }
+        reward = np.zeros(n)
+        for value in terms.values():
+            reward = reward + value
+        return reward, terms
+
+    def state_dict(self) -> dict:
+        return {"normalizer": self.normalizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.normalizer.load_state_dict(state["normalizer"])
+
+
+def proximity_shape(
+    distance: np.ndarray, margin: float, optimal: float, sigma: float, danger: float
+) -> np.ndarray:
+    """Gaussian around d* minus a linear danger ramp inside the safety margin."""
+    distance = np.asarray(distance, dtype=np.float64)
+    finite = np.where(np.isfinite(distance), distance, 1e6)
+    gaussian = np.exp(-((finite - optimal) ** 2) / (2.0 * sigma**2))
+    inside = np.clip((margin - finite) / margin, 0.0, None) if margin > 0 else 0.0
+    return gaussian - danger * inside
+
+
+@dataclass
+class ImmediateRewardPredictor:
+    """APE2's "simulated immediate reward" of a candidate action, a pure function of
+    the observation and the action (no simulator access).
+
+    Predicts the next position kinematically (full command moves ``max_step_length``),
+    and scores proximity shaping (un-normalised, weighted), the optimal-distance bonus,
+    the danger penalty and the movement/stationary terms against the nearest known fire.
+    With no known fire only the movement terms count.
+    """
+
+    config: RewardConfig
+    arena_size: np.ndarray
+    max_step: np.ndarray  # (3,) metres per step at full command, per axis
+    fire_radius: float
+    box_half_extent: float
+    safety_margin: float
+
+    def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        c = self.config
+        observations = np.asarray(observations, dtype=np.float64)
+        actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        position = observations[:, obs_layout.OWN_POSITION] * self.arena_size
+        horizontal = actions[:, :2] / np.maximum(np.linalg.norm(actions[:, :2], axis=1, keepdims=True), 1.0)
+        step = np.concatenate([horizontal, actions[:, 2:]], axis=1) * self.max_step
+        after = position + step
+        fire = observations[:, obs_layout.NEAREST_FIRE] * self.arena_size
+        known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
+        offset = np.maximum(np.abs(after[:, :2] - fire[:, :2]) - self.box_half_extent, 0.0)
+        distance = np.where(known, np.linalg.norm(offset, axis=1) - self.fire_radius, np.inf)
+        prox = proximity_shape(
+            distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
+        )
+        moved = np.linalg.norm(step, axis=1)
+        score = np.zeros(len(observations))
+        if c.enabled("proximity"):
+            score += c.proximity_weight * prox
+        if c.enabled("optimal"):
+            score += c.optimal_bonus * (np.abs(distance - c.optimal_distance) <= c.optimal_tolerance)
+        if c.enabled("movement"):
+            score += c.movement_bonus * (moved > c.movement_threshold)
+        if c.enabled("stationary"):
+            score -= c.stationary_penalty * (moved < c.movement_threshold)
+        return score

@@ -1,0 +1,184 @@
+"""The six fire scenarios of the paper, as frozen dataclasses.
+
+Nothing else in the package knows scenario numbers: every layout, spawn rule and
+stochastic event of a scenario is a field here, and every field is an override
+(``uavfire.parallel_env(5, crash_probability=0.01)``).
+
+Paper, section "Scenario Design"; interpretations where the paper is loose are the
+ones of DESIGN.md ("Scenarios").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+ARENA_SIZE = (20.0, 10.0, 10.0)  # x, y, z extent in metres (paper: 20 x 10 x 10 units)
+LAYOUTS = ("centre", "line", "random", "wall")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One fire scenario: the fire layout at reset, its dynamics and the spawn points.
+
+    Lengths are metres (1 unit = 1 m), probabilities are per control step.
+    """
+
+    number: int
+    name: str
+    layout: str
+    """How fires are placed at reset: one of ``LAYOUTS``."""
+    fire_radius: float = 0.25
+    """Radius of every fire cylinder (paper: 0.25; scenario 6: 2.5)."""
+    fire_height: float = 10.0
+    """Cylinder height (paper: the full arena height)."""
+    num_fires: int = 1
+    """Fires at reset for the "line" and "random" layouts."""
+    line_y: float = 5.0
+    """y of the fire line (layout "line"); fires evenly spaced along x."""
+    min_fire_separation: float = 2.0
+    """Centre-to-centre minimum between random fires (scenario 4, paper: 2 units)."""
+    spawn_clearance: float = 2.5
+    """Minimum distance from a random fire's centre to a nominal spawn point."""
+    wall_x: float = 10.0
+    """x of the fire wall (layout "wall")."""
+    wall_spacing: float = 0.5
+    """Centre spacing of wall fires along y; 2 r leaves no gap, so no drone passes."""
+    spread_probability: float = 0.0
+    """Per step, per lit fire: chance of igniting a new fire (scenario 2, paper: 0.02 %)."""
+    spread_radius: float = 5.0
+    """New fires land uniformly within this distance of their parent (paper: 5 units)."""
+    spread_min_separation: float = 1.5
+    """A new fire is kept only this far from every fire (paper: 1.5 units)."""
+    crash_probability: float = 0.0
+    """Per step, per drone: chance of a random crash (scenario 5, DESIGN: 0.0006)."""
+    spawn_x: tuple[float, float] = (2.0, 18.0)
+    """x of the left and the right spawn side."""
+    spawn_y_left: tuple[float, float] = (0.0, 10.0)
+    """y band in which left-side drones are spread evenly."""
+    spawn_y_right: tuple[float, float] = (0.0, 10.0)
+    """y band in which right-side drones are spread evenly."""
+    spawn_altitude: float = 3.0
+    """Start altitude, metres: clear of floor and ceiling."""
+    spawn_jitter: float = 0.5
+    """Seeded horizontal jitter of each spawn point: a uniform draw in a disk of this radius."""
+
+    def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        for name in ("spread_probability", "crash_probability"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {value}")
+        positive = ("fire_radius", "fire_height", "wall_spacing", "spread_radius")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.num_fires < 0:
+            raise ValueError(f"num_fires must be >= 0, got {self.num_fires}")
+        if self.spawn_jitter < 0:
+            raise ValueError(f"spawn_jitter must be >= 0, got {self.spawn_jitter}")
+        if not 0.5 < self.spawn_altitude < ARENA_SIZE[2] - 0.5:
+            raise ValueError(f"spawn_altitude must lie in (0.5, 9.5), got {self.spawn_altitude}")
+
+    # ----------------------------------------------------------------- spawns
+    def spawn_points(self, num_drones: int) -> np.ndarray:
+        """Nominal (un-jittered) start positions, shape (num_drones, 3).
+
+        Even drones start on the left side, odd drones on the right; each side
+        spreads its drones evenly over its y band.
+        """
+        points = np.zeros((num_drones, 3))
+        sides = [(0, self.spawn_y_left), (1, self.spawn_y_right)]
+        for side, (y_low, y_high) in sides:
+            members = list(range(side, num_drones, 2))
+            for rank, drone in enumerate(members):
+                y = y_low + (y_high - y_low) * (rank + 1) / (len(members) + 1)
+                points[drone] = (self.spawn_x[side], y, self.spawn_altitude)
+        return points
+
+    def draw_spawns(self, num_drones: int, rng: np.random.Generator) -> np.ndarray:
+        """Jittered start positions (num_drones, 3), a uniform draw in a disk per drone."""
+        points = self.spawn_points(num_drones)
+        radius = self.spawn_jitter * np.sqrt(rng.uniform(size=num_drones))
+        angle = rng.uniform(0.0, 2.0 * np.pi, size=num_drones)
+        points[:, 0] += radius * np.cos(angle)
+        points[:, 1] += radius * np.sin(angle)
+        return points
+
+    # ------------------------------------------------------------------ fires
+    def initial_fires(self, num_drones: int, rng: np.random.Generator) -> np.ndarray:
+        """Fire centres (k, 2) on the x-y plane at reset."""
+        width, depth, _ = ARENA_SIZE
+        if self.layout == "centre":
+            return np.array([[width / 2, depth / 2]])
+        if self.layout == "line":
+            spacing = width / self.num_fires
+            xs = spacing / 2 + spacing * np.arange(self.num_fires)
+            return np.stack([xs, np.full_like(xs, self.line_y)], axis=1)
+        if self.layout == "wall":
+            count = int(np.floor(depth / self.wall_spacing))
+            ys = self.wall_spacing / 2 + self.wall_spacing * np.arange(count)
+            return np.stack([np.full_like(ys, self.wall_x), ys], axis=1)
+        return self._random_fires(num_drones, rng)
+
+    def _random_fires(self, num_drones: int, rng: np.random.Generator) -> np.ndarray:
+        width, depth, _ = ARENA_SIZE
+        spawns = self.spawn_points(num_drones)[:, :2]
+        low = self.fire_radius + 0.5
+        fires: list[np.ndarray] = []
+        for _ in range(10_000):
+            if len(fires) == self.num_fires:
+                return np.array(fires).reshape(-1, 2)
+            candidate = rng.uniform((low, low), (width - low, depth - low))
+            if np.min(np.linalg.norm(spawns - candidate, axis=1)) < self.spawn_clearance:
+                continue
+            if fires and np.min(np.linalg.norm(np.array(fires) - candidate, axis=1)) < (
+                self.min_fire_separation
+            ):
+                continue
+            fires.append(candidate)
+        raise ValueError(
+            f"could not place {self.num_fires} fires {self.min_fire_separation} m apart and "
+            f"{self.spawn_clearance} m clear of the spawns; lower num_fires or the separations"
+        )
+
+    def with_overrides(self, **overrides: object) -> Scenario:
+        """A copy with fields replaced; an unknown field raises ``TypeError`` naming it."""
+        unknown = sorted(set(overrides) - set(scenario_fields()))
+        if unknown:
+            raise TypeError(f"unknown scenario field(s) {unknown}; allowed: {scenario_fields()}")
+        return dataclasses.replace(self, **overrides)
+
+
+def scenario_fields() -> tuple[str, ...]:
+    """Names of the overridable scenario fields."""
+    return tuple(f.name for f in dataclasses.fields(Scenario) if f.name not in ("number", "name"))
+
+
+SCENARIOS: dict[int, Scenario] = {
+    1: Scenario(1, "static fire", layout="centre"),
+    2: Scenario(2, "spreading fire", layout="centre", spread_probability=0.0002),
+    3: Scenario(
+        3,
+        "line of fires",
+        layout="line",
+        num_fires=8,
+        spawn_y_left=(0.0, 5.0),
+        spawn_y_right=(5.0, 10.0),
+    ),
+    4: Scenario(4, "random fires", layout="random", num_fires=5),
+    5: Scenario(5, "firewall + random crash", layout="wall", crash_probability=0.0006),
+    6: Scenario(6, "central fire", layout="centre", fire_radius=2.5),
+}
+
+
+def get_scenario(scenario: object) -> Scenario:
+    """The scenario numbered ``scenario``; anything but an int in 1..6 is a ``ValueError``."""
+    if isinstance(scenario, bool) or not isinstance(scenario, (int, np.integer)):
+        raise ValueError(f"scenario must be an int in {sorted(SCENARIOS)}, got {scenario!r}")
+    if int(scenario) not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario}")
+    return SCENARIOS[int(scenario)]

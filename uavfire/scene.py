@@ -1,0 +1,213 @@
+"""The simulated world: arena + N drones + a pool of fire cylinders, composed with
+``dm_control.mjcf``, and ``ArenaPhysics``, the named accessors over MjModel/MjData.
+
+Fires are mocap bodies: a world-body geom moved at run time through
+``model.geom_pos`` keeps a stale bounding volume and never collides, while a
+mocap body moved with ``data.mocap_pos`` does.  Unlit pool fires are parked far
+outside the arena, where nothing can touch them, and drawn invisible.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from uavfire.dynamics import DroneDynamics
+from uavfire.scenarios import ARENA_SIZE
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+PARKED_Z = -50.0  # metres: where unlit pool fires wait, far below the floor
+TEAM_COLOURS = ((0.15, 0.4, 0.95), (0.95, 0.2, 0.15))  # left starters blue, right red
+FIRE_RGBA = (1.0, 0.35, 0.05, 0.9)
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """What the compiled model contains."""
+
+    num_drones: int = 2
+    fire_pool_size: int = 32
+    fire_radius: float = 0.25
+    fire_height: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.num_drones <= 16:
+            raise ValueError(f"num_drones must lie in 1..16, got {self.num_drones}")
+        if self.fire_pool_size < 1:
+            raise ValueError(f"fire_pool_size must be >= 1, got {self.fire_pool_size}")
+
+
+def drone_prefix(index: int) -> str:
+    return f"drone_{index}/"
+
+
+def build_mjcf(spec: SceneSpec, dynamics: DroneDynamics) -> mjcf.RootElement:
+    """The scene as an MJCF tree: arena, ``spec.num_drones`` drones, the fire pool."""
+    arena = mjcf.from_path(str(ASSETS / "arena.xml"))
+    arena.model = "uavfire"
+    for index in range(spec.num_drones):
+        drone = mjcf.from_path(str(dynamics.mjcf_path))
+        drone.model = f"drone_{index}"
+        colour = TEAM_COLOURS[index % 2]
+        shell = drone.asset.find("material", "f450_shell")
+        if shell is not None:
+            shell.rgba = (*colour, 0.45)
+        body = drone.worldbody.body[0]
+        body.pos = (0.0, 0.0, 0.0)  # the attachment frame carries the pose
+        for key in list(drone.keyframe.key):
+            key.remove()  # the standalone file's keyframe does not fit the scene's qpos
+        body.add(
+            "camera", name="chase", mode="trackcom", pos=(-4.0, 0.0, 2.0), xyaxes=(0, -1, 0, 0.45, 0, 0.9)
+        )
+        # The attachment frame carries the free joint; the drone's own is re-created there.
+        drone_joint = body.freejoint
+        drone_joint.remove()
+        frame = arena.worldbody.attach(drone)
+        frame.add("freejoint")
+    for index in range(spec.fire_pool_size):
+        fire = arena.worldbody.add("body", name=f"fire_{index}", mocap=True, pos=(0.0, 0.0, PARKED_Z - index))
+        fire.add(
+            "geom",
+            name=f"fire_{index}",
+            type="cylinder",
+            size=(spec.fire_radius, spec.fire_height / 2),
+            rgba=FIRE_RGBA,
+            contype=2,
+            conaffinity=1,
+            condim=1,
+            material="fire",
+        )
+    return arena
+
+
+def compile_model(spec: SceneSpec, dynamics: DroneDynamics) -> mujoco.MjModel:
+    root = build_mjcf(spec, dynamics)
+    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+
+
+class ArenaPhysics:
+    """MjModel + MjData with named accessors.  Indices are looked up once."""
+
+    def __init__(self, spec: SceneSpec, dynamics: DroneDynamics) -> None:
+        self.spec = spec
+        self.model = compile_model(spec, dynamics)
+        self.data = mujoco.MjData(self.model)
+        self.dynamics = dynamics
+        model = self.model
+        n = spec.num_drones
+        self.arena_size = np.array(ARENA_SIZE)
+        # The free joint sits on each drone's attachment frame, the body named by its scope.
+        frames = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, drone_prefix(i)) for i in range(n)]
+        joint_ids = [int(model.body_jntadr[f]) for f in frames]
+        qpos = np.array([model.jnt_qposadr[j] for j in joint_ids])
+        qvel = np.array([model.jnt_dofadr[j] for j in joint_ids])
+        self._qpos_index = qpos[:, None] + np.arange(7)
+        self._qvel_index = qvel[:, None] + np.arange(6)
+        box_ids = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{drone_prefix(i)}collision_box")
+            for i in range(n)
+        ]
+        self.box_half_extent = model.geom_size[box_ids[0]].copy()
+        fire_bodies = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"fire_{i}")
+            for i in range(spec.fire_pool_size)
+        ]
+        self._fire_mocap = np.array([model.body_mocapid[b] for b in fire_bodies])
+        fire_geoms = np.array(
+            [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"fire_{i}")
+                for i in range(spec.fire_pool_size)
+            ]
+        )
+        self._fire_geoms = fire_geoms
+        # geom id → drone index (or -1); geom id → what a drone touching it means.
+        self.geom_drone = np.full(model.ngeom, -1)
+        self.geom_drone[box_ids] = np.arange(n)
+        self.geom_is_fire = np.zeros(model.ngeom, dtype=bool)
+        self.geom_is_fire[fire_geoms] = True
+        dynamics.bind(model, [drone_prefix(i) for i in range(n)], joint_ids)
+        self.n_substeps_per_second = 1.0 / model.opt.timestep
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def drone_positions(self) -> np.ndarray:
+        """(N, 3) world positions of the drone bodies, metres."""
+        return self.data.qpos[self._qpos_index[:, :3]]
+
+    def drone_quaternions(self) -> np.ndarray:
+        return self.data.qpos[self._qpos_index[:, 3:]]
+
+    def drone_velocities(self) -> np.ndarray:
+        """(N, 3) world linear velocities, m/s."""
+        return self.data.qvel[self._qvel_index[:, :3]]
+
+    def set_drone_states(self, positions: np.ndarray) -> None:
+        """Place drones level and at rest at ``positions`` (N, 3) with hover thrust."""
+        self.data.qpos[self._qpos_index[:, :3]] = positions
+        self.data.qpos[self._qpos_index[:, 3:]] = (1.0, 0.0, 0.0, 0.0)
+        self.data.qvel[self._qvel_index] = 0.0
+        self.data.ctrl[self.dynamics.actuator_index] = self.dynamics.hover_thrust()
+
+    def set_fires(self, centres: np.ndarray, lit: np.ndarray) -> None:
+        """Move lit pool fires to ``centres`` (pool, 2) and park the others."""
+        height = self.spec.fire_height
+        positions = np.zeros((self.spec.fire_pool_size, 3))
+        positions[:, :2] = centres
+        positions[:, 2] = height / 2
+        parked = ~lit
+        positions[parked, 0] = -1000.0 - 10.0 * np.flatnonzero(parked)
+        positions[parked, 1] = -1000.0
+        positions[parked, 2] = PARKED_Z
+        self.data.mocap_pos[self._fire_mocap] = positions
+        alpha = np.where(lit, FIRE_RGBA[3], 0.0)
+        self.model.geom_rgba[self._fire_geoms, 3] = alpha
+
+    def reset(self) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.dynamics.reset(self.data)
+
+    def forward(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+
+    # ---------------------------------------------------------------- stepping
+    def drone_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Drones touching something now: (touching_fire (N,), touching_boundary (N,))."""
+        n = self.spec.num_drones
+        fire = np.zeros(n, dtype=bool)
+        boundary = np.zeros(n, dtype=bool)
+        ncon = self.data.ncon
+        if ncon == 0:
+            return fire, boundary
+        pairs = self.data.contact.geom[:ncon]
+        for a, b in pairs:
+            for own, other in ((a, b), (b, a)):
+                drone = self.geom_drone[own]
+                if drone >= 0 and self.geom_drone[other] < 0:
+                    if self.geom_is_fire[other]:
+                        fire[drone] = True
+                    else:
+                        boundary[drone] = True
+        return fire, boundary
+
+    def advance(self, velocity_setpoints: np.ndarray, n_substeps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Run ``n_substeps`` physics steps under the controller.
+
+        Stops early at the first contact, so a drone never passes through a fire.
+        Returns (touched_fire (N,), touched_boundary (N,)).
+        """
+        for _ in range(n_substeps):
+            self.dynamics.apply(self.data, velocity_setpoints)
+            mujoco.mj_step(self.model, self.data)
+            if self.data.ncon:
+                fire, boundary = self.drone_contacts()
+                if fire.any() or boundary.any():
+                    return fire, boundary
+        n = self.spec.num_drones
+        return np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)

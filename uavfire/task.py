@@ -1,0 +1,246 @@
+"""Episode logic of the wildfire-monitoring task, in dm_control's shape:
+``initialize_episode``, ``before_step``, ``after_step``, ``get_observation``,
+``get_reward``, ``get_termination``.  The task owns no physics constants: the
+airframe and its controller are the dynamics plug-in's, the layouts the scenario's,
+the reward terms ``reward.py``'s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavfire import observation as obs_layout
+from uavfire.fire import FireField
+from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs
+from uavfire.scenarios import Scenario
+from uavfire.scene import ArenaPhysics
+
+CRASH_CAUSES = (None, "fire", "boundary", "random")
+CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Episode-level settings (every field is an env override)."""
+
+    max_steps: int = 300
+    """Paper: 300-step episodes; reaching it truncates."""
+    control_period: float = 0.1
+    """Seconds per policy step (10 physics steps of 10 ms)."""
+    max_visible_fires: int = 12
+    """Paper: up to 12 fires in the observation."""
+    sensor_range: float = 3.0
+    """A drone sees a fire whose surface is within this horizontal distance (m)."""
+    fire_below_range: float = 1.0
+    """The fire-below flag is set within this horizontal distance of a fire surface (m)."""
+    fire_pool_size: int = 32
+    """Preallocated fire slots: caps the spreading fire, holds the 20-fire wall."""
+    spread_drone_clearance: float = 1.0
+    """A spreading fire never lights within this distance of a drone's centre (m)."""
+    dynamics: str = "f450"
+    """Drone plug-in name (``uavfire.dynamics.REGISTRY``)."""
+    curriculum_level: int = 1
+    """Start level; the trainer raises it every ``episodes_per_level`` episodes."""
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.control_period <= 0:
+            raise ValueError(f"control_period must be > 0, got {self.control_period}")
+        if self.max_visible_fires < 1:
+            raise ValueError(f"max_visible_fires must be >= 1, got {self.max_visible_fires}")
+        if self.curriculum_level not in CURRICULUM_LEVELS:
+            raise ValueError(f"curriculum_level must be one of {CURRICULUM_LEVELS}")
+
+
+def task_fields() -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(TaskConfig))
+
+
+class FireMonitoringTask:
+    """A team of drones patrolling the fires of one scenario."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: TaskConfig,
+        reward_config: RewardConfig,
+        physics: ArenaPhysics,
+    ) -> None:
+        self.scenario = scenario
+        self.config = config
+        self.reward_config = reward_config
+        self.num_drones = physics.spec.num_drones
+        self.n_substeps = max(1, int(round(config.control_period / physics.timestep)))
+        self.fires = FireField(config.fire_pool_size, scenario.fire_radius)
+        self.reward = RewardModel(reward_config, self.num_drones, physics.arena_size)
+        self.box_half = float(physics.box_half_extent[0])
+        dynamics = physics.dynamics
+        self.max_step = (
+            np.array(
+                [dynamics.max_horizontal_speed, dynamics.max_horizontal_speed, dynamics.max_vertical_speed]
+            )
+            * self.n_substeps
+            * physics.timestep
+        )
+        self.known = np.zeros(config.fire_pool_size, dtype=bool)
+        self.level = config.curriculum_level
+        self.step_count = 0
+        self.crash: str | None = None
+        self.crashed = np.zeros(self.num_drones, dtype=bool)
+        self.predictor = ImmediateRewardPredictor(
+            reward_config,
+            physics.arena_size.copy(),
+            self.max_step.copy(),
+            scenario.fire_radius,
+            self.box_half,
+            self.safety_margin,
+        )
+
+    # ------------------------------------------------------------ curriculum
+    @property
+    def safety_margin(self) -> float:
+        return self.reward_config.safety_margin(self.level)
+
+    def set_curriculum_level(self, level: int) -> None:
+        if isinstance(level, bool) or level not in CURRICULUM_LEVELS:
+            raise ValueError(f"curriculum level must be one of {CURRICULUM_LEVELS}, got {level!r}")
+        self.level = int(level)
+        self.predictor.safety_margin = self.safety_margin
+
+    # --------------------------------------------------------------- episode
+    def initialize_episode(self, physics: ArenaPhysics, rng: np.random.Generator) -> None:
+        physics.reset()
+        spawns = self.scenario.draw_spawns(self.num_drones, rng)
+        self.fires.ignite_layout(self.scenario.initial_fires(self.num_drones, rng))
+        physics.set_drone_states(spawns)
+        physics.set_fires(self.fires.centres, self.fires.lit)
+        physics.forward()
+        self.known[:] = False
+        self.reward.reset_episode()
+        self.step_count = 0
+        self.crash = None
+        self.crashed[:] = False
+        self.previous_positions = physics.drone_positions().copy()
+        self.actions = np.zeros((self.num_drones, 3))
+        self._sense(physics.drone_positions())  # fires in sensor range at spawn are known
+        self.last_terms = {}
+
+    def before_step(self, actions: np.ndarray, physics: ArenaPhysics) -> np.ndarray:
+        """Validate and clip actions; returns the velocity setpoints (N, 3) in m/s."""
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_drones, 3)
+        if not np.all(np.isfinite(actions)):
+            raise ValueError(f"actions must be finite, got {actions.tolist()}")
+        self.actions = np.clip(actions, -1.0, 1.0)
+        self.previous_positions = physics.drone_positions().copy()
+        return physics.dynamics.setpoints_from_actions(self.actions)
+
+    def after_step(
+        self,
+        physics: ArenaPhysics,
+        touched_fire: np.ndarray,
+        touched_boundary: np.ndarray,
+        rng: np.random.Generator,
+    ) -> None:
+        self.step_count += 1
+        positions = physics.drone_positions()
+        size = physics.arena_size
+        outside = np.any((positions < 0.0) | (positions > size), axis=1)
+        touched_boundary = touched_boundary | outside
+        random_crash = rng.uniform(size=self.num_drones) < self.scenario.crash_probability
+        self.crashed = touched_fire | touched_boundary | random_crash
+        for cause, mask in (("fire", touched_fire), ("boundary", touched_boundary), ("random", random_crash)):
+            if mask.any():
+                self.crash = cause
+                break
+        discoveries = self._sense(positions)
+        if self.fires.spread(self.scenario, rng, positions[:, :2], self.config.spread_drone_clearance):
+            physics.set_fires(self.fires.centres, self.fires.lit)
+        distance, nearest = self.fire_distances(positions)
+        self._reward, self.last_terms = self.reward.compute(
+            StepInputs(
+                positions=positions,
+                previous_positions=self.previous_positions,
+                actions=self.actions,
+                distance_to_fire=distance,
+                nearest_fire_centre=nearest,
+                discoveries=discoveries,
+                collided=touched_fire | touched_boundary,
+                safety_margin=self.safety_margin,
+                max_step_length=float(self.max_step[0]),
+                box_half_extent=self.box_half,
+                arena_size=size,
+            )
+        )
+        self.last_distance = distance
+
+    # --------------------------------------------------------------- queries
+    def fire_distances(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per drone: horizontal box-to-surface distance to the nearest lit fire, and its centre."""
+        distances = self.fires.surface_distances(positions, self.box_half)
+        nearest = np.argmin(distances, axis=1)
+        rows = np.arange(len(positions))
+        return distances[rows, nearest], self.fires.centres[nearest]
+
+    def _sense(self, positions: np.ndarray) -> np.ndarray:
+        """Mark fires in sensor range as known; returns, per drone, the fires it is
+        the first of the team to see (ties go to the lower index)."""
+        in_range = self.fires.surface_distances(positions, self.box_half) <= self.config.sensor_range
+        new = in_range & ~self.known[None, :]
+        first = np.zeros_like(new)
+        seen = np.zeros(self.fires.pool_size, dtype=bool)
+        for drone in range(self.num_drones):
+            first[drone] = new[drone] & ~seen
+            seen |= new[drone]
+        self.known |= seen
+        return first.sum(axis=1)
+
+    def get_observation(self, physics: ArenaPhysics) -> np.ndarray:
+        """(N, 10 + 4·max_visible_fires) float32, layout in ``uavfire.observation``."""
+        size = physics.arena_size
+        positions = physics.drone_positions()
+        n = self.num_drones
+        slots = self.config.max_visible_fires
+        obs = np.zeros((n, obs_layout.observation_size(slots)), dtype=np.float64)
+        scaled = np.clip(positions / size, 0.0, 1.0)
+        obs[:, obs_layout.OWN_POSITION] = scaled
+        lit_distance = self.fires.surface_distances(positions, self.box_half)
+        obs[:, obs_layout.FIRE_BELOW] = lit_distance.min(axis=1) <= self.config.fire_below_range
+        if n > 1:
+            between = np.linalg.norm(positions[:, None] - positions[None], axis=2)
+            np.fill_diagonal(between, np.inf)
+            obs[:, obs_layout.TEAMMATE_POSITION] = scaled[np.argmin(between, axis=1)]
+        else:
+            obs[:, obs_layout.TEAMMATE_POSITION] = scaled
+        known = np.flatnonzero(self.known & self.fires.lit)
+        if len(known):
+            fire_xyz = np.zeros((len(known), 3))
+            fire_xyz[:, :2] = self.fires.centres[known]
+            fire_xyz[:, 2] = self.scenario.fire_height / 2
+            fire_scaled = fire_xyz / size
+            order = np.argsort(lit_distance[:, known], axis=1, kind="stable")[:, :slots]
+            for drone in range(n):
+                chosen = fire_scaled[order[drone]]
+                obs[drone, obs_layout.NEAREST_FIRE] = chosen[0]
+                block = np.concatenate([chosen, np.ones((len(chosen), 1))], axis=1)
+                start = obs_layout.BASE_SIZE
+                obs[drone, start : start + block.size] = block.ravel()
+        return obs.astype(np.float32)
+
+    def get_reward(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        return self._reward, self.last_terms
+
+    def get_termination(self) -> str | None:
+        """The team's crash cause this step, or None."""
+        return self.crash
+
+    @property
+    def fires_seen(self) -> int:
+        return int(self.known.sum())
+
+    @property
+    def tiles_viewed(self) -> int:
+        return self.reward.grid.tiles_viewed
