@@ -1,0 +1,266 @@
+"""The ten reward components: a hand-computed case each, the sum, the ablations."""
+
+import numpy as np
+import pytest
+
+from tests.conftest import fly
+from uavfire.reward import (
+    COMPONENTS,
+    TERMS,
+    ExplorationGrid,
+    RewardConfig,
+    RewardModel,
+    StepInputs,
+    WelfordNormalizer,
+    proximity_shape,
+)
+
+ARENA = np.array([20.0, 10.0, 10.0])
+
+
+def inputs(n=1, **fields) -> StepInputs:
+    base = dict(
+        positions=np.tile([5.5, 5.5, 3.0], (n, 1)),
+        previous_positions=np.tile([5.5, 5.5, 3.0], (n, 1)),
+        actions=np.zeros((n, 3)),
+        distance_to_fire=np.full(n, 4.0),
+        nearest_fire_centre=np.tile([10.0, 5.5], (n, 1)),
+        discoveries=np.zeros(n, dtype=int),
+        collided=np.zeros(n, dtype=bool),
+        safety_margin=0.5,
+        max_step_length=1.0,
+        box_half_extent=0.25,
+        arena_size=ARENA,
+    )
+    base.update(fields)
+    return StepInputs(**base)
+
+
+def model(n=1, **config) -> RewardModel:
+    config.setdefault("normalize_after", 10**9)  # raw values unless a test wants Welford
+    return RewardModel(RewardConfig(**config), n, ARENA)
+
+
+def test_component_and_term_names():
+    assert len(COMPONENTS) == 10 and "regeneration" in COMPONENTS
+    assert set(TERMS) - set(COMPONENTS) == {"collision"}
+
+
+def test_proximity_peaks_at_optimal_distance():
+    d = np.linspace(0.0, 6.0, 6001)
+    values = proximity_shape(d, margin=0.5, optimal=1.0, sigma=1.0, danger=1.0)
+    assert d[np.argmax(values)] == pytest.approx(1.0)
+    assert proximity_shape(np.array([2.0]), 0.5, 1.0, 1.0, 1.0)[0] == pytest.approx(np.exp(-0.5))
+    # Inside the margin the danger ramp bites: at d = 0.25 with margin 0.5, half the penalty.
+    inside = proximity_shape(np.array([0.25]), 0.5, 1.0, 1.0, 1.0)[0]
+    assert inside == pytest.approx(np.exp(-(0.75**2) / 2) - 0.5)
+
+
+def test_proximity_term_weighted_1_5():
+    reward = model()
+    _, terms = reward.compute(inputs(distance_to_fire=np.array([1.0])))
+    assert terms["proximity"][0] == pytest.approx(1.5)
+
+
+def test_cell_pays_once_then_regrows_at_set_rate():
+    grid = ExplorationGrid((20.0, 10.0), 1.0, rate=0.01)
+    cell = grid.cells(np.array([[3.5, 4.5, 2.0]]))
+    np.testing.assert_array_equal(cell, [[3, 4]])
+    assert grid.visit(cell)[0] == 1.0
+    for expected in (0.01, 0.01, 0.01):
+        grid.regenerate()
+        assert grid.visit(cell)[0] == pytest.approx(expected)
+    for _ in range(50):
+        grid.regenerate()
+    assert grid.visit(cell)[0] == pytest.approx(0.5)
+    assert grid.tiles_viewed == 1 and grid.values.size == 200
+
+
+def test_exploration_shared_by_the_team():
+    reward = model(2)
+    same_cell = np.array([[5.5, 5.5, 3.0], [5.6, 5.4, 3.0]])
+    _, terms = reward.compute(inputs(2, positions=same_cell, previous_positions=same_cell))
+    np.testing.assert_allclose(terms["exploration"], [0.6, 0.6])  # 1.2 × value 1, split
+    # A cell one drone visited is spent for the other too.
+    _, terms = reward.compute(
+        inputs(2, positions=np.array([[5.5, 5.5, 3.0], [15.5, 5.5, 3.0]]), previous_positions=same_cell)
+    )
+    np.testing.assert_allclose(terms["exploration"], [1.2 * 0.01, 1.2])
+
+
+def test_regeneration_disabled_leaves_visited_cells_at_zero():
+    reward = model(disabled_rewards=("regeneration",))
+    reward.compute(inputs())
+    for _ in range(20):
+        _, terms = reward.compute(inputs())
+        assert terms["exploration"][0] == 0.0
+
+
+def test_energy_is_action_change_above_its_moving_average():
+    reward = model(energy_ema=0.5, energy_weight=1.0)
+    _, terms = reward.compute(inputs(actions=np.array([[1.0, 0, 0]])))
+    assert terms["energy"][0] == pytest.approx(-1.0)  # change 1, baseline 0
+    _, terms = reward.compute(inputs(actions=np.array([[1.0, 0, 0]])))
+    assert terms["energy"][0] == 0.0  # no change
+    _, terms = reward.compute(inputs(actions=np.array([[-1.0, 0, 0]])))
+    # baseline now 0.5·(0.5·1) = 0.25 after two updates; change 4 → 3.75
+    assert terms["energy"][0] == pytest.approx(-3.75)
+    assert RewardConfig().energy_weight == 1e-6
+
+
+def test_edge_penalty_near_any_face():
+    reward = model()
+    _, terms = reward.compute(inputs())
+    assert terms["edge"][0] == 0.0
+    near_wall = np.array([[0.75, 5.5, 3.0]])  # box face 0.5 m from x = 0: half the margin
+    _, terms = reward.compute(inputs(positions=near_wall, previous_positions=near_wall))
+    assert terms["edge"][0] == pytest.approx(-0.25)
+    near_ceiling = np.array([[10.0, 5.5, 9.75]])
+    _, terms = reward.compute(inputs(positions=near_ceiling, previous_positions=near_ceiling))
+    assert terms["edge"][0] == pytest.approx(-0.5)
+
+
+@pytest.mark.parametrize("distance, movement, stationary", [(0.74, 0.0, -0.1), (0.76, 0.1, 0.0)])
+def test_movement_bonus_switches_at_0_75(distance, movement, stationary):
+    reward = model()
+    start = np.array([[5.0, 5.0, 3.0]])
+    _, terms = reward.compute(inputs(previous_positions=start, positions=start + [[0.0, distance, 0.0]]))
+    assert terms["movement"][0] == pytest.approx(movement)
+    assert terms["stationary"][0] == pytest.approx(stationary)
+
+
+def test_discovery_bonus_once_per_fire(make_env):
+    # Both drones fly toward the centre fire: whoever sees it first is paid, once.
+    env = make_env(1, seed=0, max_steps=40)
+    env.reset()
+    total, paid_steps = 0.0, 0
+    for _ in range(40):
+        _, _, terminated, truncated, infos = env.step(np.array([[0.4, 0, 0], [-0.4, 0, 0]]))
+        paid = sum(info["reward_terms"]["discovery"] for info in infos)
+        total += paid
+        paid_steps += paid > 0
+        if terminated or truncated:
+            break
+    assert infos[0]["fires_seen"] == 1
+    assert total == pytest.approx(5.0) and paid_steps == 1
+
+
+def test_lateral_pays_tangential_not_radial_motion():
+    reward = model()
+    start = np.array([[8.0, 5.5, 3.0]])
+    common = dict(previous_positions=start, distance_to_fire=np.array([1.5]))
+    _, tangential = reward.compute(inputs(positions=start + [[0.0, 0.8, 0.0]], **common))
+    _, radial = reward.compute(inputs(positions=start + [[0.8, 0.0, 0.0]], **common))
+    _, far = reward.compute(
+        inputs(
+            positions=start + [[0.0, 0.8, 0.0]], previous_positions=start, distance_to_fire=np.array([5.0])
+        )
+    )
+    assert tangential["lateral"][0] == pytest.approx(0.2 * 0.8)
+    assert radial["lateral"][0] == pytest.approx(0.0, abs=1e-12)
+    assert far["lateral"][0] == 0.0
+
+
+@pytest.mark.parametrize("distance, bonus", [(1.0, 0.2), (1.49, 0.2), (0.51, 0.2), (1.6, 0.0), (0.3, 0.0)])
+def test_optimal_distance_bonus(distance, bonus):
+    _, terms = model().compute(inputs(distance_to_fire=np.array([distance])))
+    assert terms["optimal"][0] == pytest.approx(bonus)
+
+
+def test_collision_penalty():
+    _, terms = model().compute(inputs(collided=np.array([True])))
+    assert terms["collision"][0] == -10.0
+
+
+def test_welford_matches_numpy_and_starts_after_threshold():
+    rng = np.random.default_rng(0)
+    data = rng.normal([1.0, -2.0, 5.0], [0.5, 2.0, 3.0], size=(2500, 3))
+    normalizer = WelfordNormalizer(3, start_after=2000)
+    normalizer.update(data[:1999])
+    assert normalizer.normalize(np.array([3.0, 3.0, 3.0])).tolist() == [3.0, 3.0, 3.0]
+    normalizer.update(data[1999:])
+    np.testing.assert_allclose(normalizer.mean, data.mean(axis=0))
+    np.testing.assert_allclose(normalizer.variance, data.var(axis=0, ddof=1))
+    np.testing.assert_allclose(
+        normalizer.normalize(data[:5]), (data[:5] - data.mean(0)) / data.std(0, ddof=1), rtol=1e-6
+    )
+    clone = WelfordNormalizer(3, 2000)
+    clone.load_state_dict(normalizer.state_dict())
+    np.testing.assert_array_equal(clone.normalize(data[:3]), normalizer.normalize(data[:3]))
+
+
+def test_env_normaliser_state_round_trips(make_env):
+    env = make_env(6, seed=0, normalize_after=50)
+    env.reset()
+    for _ in range(40):
+        _, _, terminated, truncated, _ = env.step(np.zeros((2, 3)))
+    state = env.state_dict()
+    assert state["reward"]["normalizer"]["count"] == 80
+    other = make_env(6, seed=0, normalize_after=50)
+    other.load_state_dict(state)
+    assert other.state_dict() == state
+
+
+@pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5, 6])
+def test_terms_sum_to_reward_over_random_flight(make_env, scenario):
+    env = make_env(scenario, seed=scenario, normalize_after=100, spread_probability=0.01)
+    rng = np.random.default_rng(scenario)
+    env.reset()
+    seen_terms = set()
+    for _ in range(400):
+        _, rewards, terminated, truncated, infos = env.step(rng.uniform(-1, 1, (2, 3)))
+        for drone, info in enumerate(infos):
+            terms = info["reward_terms"]
+            assert set(terms) == set(TERMS)
+            assert sum(terms.values()) == pytest.approx(rewards[drone], abs=1e-12)
+            seen_terms |= {name for name, value in terms.items() if value != 0}
+        if terminated or truncated:
+            env.reset()
+    assert {"proximity", "exploration", "energy", "stationary"} <= seen_terms
+
+
+@pytest.mark.parametrize("component", [c for c in COMPONENTS if c != "regeneration"])
+def test_each_ablation_zeroes_exactly_its_term(make_env, component):
+    # Scenario 1 flown the same way with and without the component: drone 0 climbs toward
+    # the ceiling (edge) near the fire, drone 1 races at the fire (movement, collision).
+    totals = {}
+    for disabled in ((), (component,)):
+        env = make_env(
+            1, seed=0, disabled_rewards=disabled, normalize_after=5, spawn_x=(5.0, 18.0), spawn_altitude=8.0
+        )
+        env.reset()
+        sums = dict.fromkeys(TERMS, 0.0)
+        rng = np.random.default_rng(0)
+        for step in range(60):
+            action = np.array([[0.4, 0.35 + 0.05 * np.sin(step), 0.5], [-1.0, 0.0, 0.0]])
+            action[0] += rng.uniform(-0.1, 0.1, 3)
+            _, _, terminated, truncated, infos = env.step(action)
+            for info in infos:
+                for name, value in info["reward_terms"].items():
+                    sums[name] += abs(value)
+            if terminated or truncated:
+                break
+        totals[disabled] = sums
+    assert totals[()][component] > 0, f"{component} never fired in the baseline flight"
+    assert totals[(component,)][component] == 0.0
+    for name in TERMS:
+        if name != component:
+            assert totals[(component,)][name] == pytest.approx(totals[()][name]), name
+
+
+def test_unknown_ablation_name_lists_valid_ones():
+    with pytest.raises(ValueError, match="explorashun.*proximity"):
+        RewardConfig(disabled_rewards=("explorashun",))
+
+
+def test_curriculum_margin_formula():
+    config = RewardConfig(base_margin=0.3)
+    assert [config.safety_margin(c) for c in range(1, 6)] == pytest.approx([0.7, 0.6, 0.5, 0.4, 0.3])
+
+
+def test_crash_episode_reward_includes_collision(make_env):
+    env = make_env(1, seed=0, spawn_jitter=0.0)
+    env.reset()
+    (_, rewards, *_rest, infos), _ = fly(env, [[1.0, 0, 0], [0, 0, 0]])
+    assert infos[0]["reward_terms"]["collision"] == -10.0
+    assert infos[1]["reward_terms"]["collision"] == 0.0
