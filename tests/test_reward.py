@@ -175,7 +175,7 @@ def test_collision_penalty():
 def test_welford_matches_numpy_and_starts_after_threshold():
     rng = np.random.default_rng(0)
     data = rng.normal([1.0, -2.0, 5.0], [0.5, 2.0, 3.0], size=(2500, 3))
-    normalizer = WelfordNormalizer(3, start_after=2000)
+    normalizer = WelfordNormalizer(3, start_after=2000, center=True)
     normalizer.update(data[:1999])
     assert normalizer.normalize(np.array([3.0, 3.0, 3.0])).tolist() == [3.0, 3.0, 3.0]
     normalizer.update(data[1999:])
@@ -184,7 +184,10 @@ def test_welford_matches_numpy_and_starts_after_threshold():
     np.testing.assert_allclose(
         normalizer.normalize(data[:5]), (data[:5] - data.mean(0)) / data.std(0, ddof=1), rtol=1e-6
     )
-    clone = WelfordNormalizer(3, 2000)
+    scale_only = WelfordNormalizer(3, 2000)
+    scale_only.update(data)
+    np.testing.assert_allclose(scale_only.normalize(data[:5]), data[:5] / data.std(0, ddof=1), rtol=1e-6)
+    clone = WelfordNormalizer(3, 2000, center=True)
     clone.load_state_dict(normalizer.state_dict())
     np.testing.assert_array_equal(clone.normalize(data[:3]), normalizer.normalize(data[:3]))
 

@@ -27,7 +27,8 @@ weighted in ``infos[agent]["reward_terms"]``::
         − 0.5·edge + 0.1·movement − 0.1·stationary + 5·discovery
         + 0.2·lateral + 0.2·optimal − 10·collision
 
-norm: Welford mean/variance, active after 2,000 drone transitions.  Proximity is a
+norm: division by the Welford running std (``normalize_center=True`` also subtracts the
+running mean), active after 2,000 drone transitions.  Proximity is a
 Gaussian (σ 1 m) on the horizontal box-to-fire-surface distance around d* = 1 m,
 minus a ramp inside the curriculum's safety margin (0.5 + max(0, 5 − c)·0.1 m).
 

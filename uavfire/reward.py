@@ -93,6 +93,12 @@ class RewardConfig:
     """Paper, curriculum equation."""
     normalize_after: int = 2000
     """Welford normalisation starts after this many drone transitions (paper)."""
+    normalize_center: bool = False
+    """Subtract the running mean as well as dividing by the running std.  Off by default:
+    centring makes the typical step's reward negative, so ending an episode early (a
+    crash) would pay; dividing by the std alone keeps "no reward" at 0 and still puts the
+    three components on one scale.  Measured (README, "Reward normalisation"): a team
+    hovering at its spawn in scenario 6 earns −0.98 per drone-step centred, −0.001 not."""
     regeneration_rate: float = 0.01
     """Cell value regained per step: a visited cell is full again after 100 steps,
     a third of an episode, so revisits pay but a new cell pays more."""
@@ -147,10 +153,12 @@ def reward_fields() -> tuple[str, ...]:
 
 class WelfordNormalizer:
     """Online mean/variance per component (Welford, 1962); normalises once
-    ``count ≥ start_after``, passes values through before that."""
+    ``count ≥ start_after`` — x/σ, or (x − μ)/σ with ``center`` — and passes values
+    through before that."""
 
-    def __init__(self, size: int, start_after: int) -> None:
+    def __init__(self, size: int, start_after: int, center: bool = False) -> None:
         self.start_after = start_after
+        self.center = center
         self.count = 0
         self.mean = np.zeros(size)
         self.m2 = np.zeros(size)
@@ -169,7 +177,8 @@ class WelfordNormalizer:
     def normalize(self, rows: np.ndarray) -> np.ndarray:
         if self.count < self.start_after:
             return rows
-        return (rows - self.mean) / np.sqrt(self.variance + 1e-8)
+        shifted = rows - self.mean if self.center else rows
+        return shifted / np.sqrt(self.variance + 1e-8)
 
     def state_dict(self) -> dict:
         return {"count": self.count, "mean": self.mean.tolist(), "m2": self.m2.tolist()}
@@ -241,7 +250,7 @@ class RewardModel:
         self.num_drones = num_drones
         rate = config.regeneration_rate if config.enabled("regeneration") else 0.0
         self.grid = ExplorationGrid(tuple(arena_size[:2]), config.cell_size, rate)
-        self.normalizer = WelfordNormalizer(len(NORMALISED), config.normalize_after)
+        self.normalizer = WelfordNormalizer(len(NORMALISED), config.normalize_after, config.normalize_center)
         self.previous_actions = np.zeros((num_drones, 3))
         self.energy_baseline = np.zeros(num_drones)
 
