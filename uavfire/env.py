@@ -20,17 +20,36 @@ actions are clipped; NaN or inf raises ``ValueError``.
 Observation, per drone: ``Box(0, 1, (10 + 4·12,))`` = 58 floats for the default 12
 fire slots; table in ``uavfire.observation``.
 
-Reward, per drone: the sum of the terms of ``uavfire.reward`` (table there), reported
-weighted in ``infos[agent]["reward_terms"]``::
+Reward, per drone and control step: the sum of ten weighted terms, each reported in
+``infos[agent]["reward_terms"]`` (they add up exactly to the reward)::
 
     R = 1.5·norm(proximity) + 1.2·norm(exploration) − 1e-6·norm(energy)
         − 0.5·edge + 0.1·movement − 0.1·stationary + 5·discovery
         + 0.2·lateral + 0.2·optimal − 10·collision
 
-norm: division by the Welford running std (``normalize_center=True`` also subtracts the
-running mean), active after 2,000 drone transitions.  Proximity is a
-Gaussian (σ 1 m) on the horizontal box-to-fire-surface distance around d* = 1 m,
-minus a ramp inside the curriculum's safety margin (0.5 + max(0, 5 − c)·0.1 m).
+=============  ==========================================================  ============
+term           raw value (d: horizontal distance, m, from the drone's       weight
+               0.5 m box to the nearest lit fire surface)
+=============  ==========================================================  ============
+proximity      exp(−(d − 1)²/2) − (m − d)/m inside the safety margin m       1.5 (norm)
+exploration    value in [0, 1] of the 1 m cell under the drone; reset on      1.2 (norm)
+               visit, regrows 0.01 per step (``regeneration``)
+energy         ‖aₜ − aₜ₋₁‖² above its moving average (normalised action)     −1e-6 (norm)
+edge           1 − (box-to-nearest-face distance)/1 m, clipped to [0, 1]      −0.5
+movement       1 if the drone moved more than 0.75 m this step              +0.1
+stationary     1 if it moved less than 0.75 m                              −0.1
+discovery      fires this drone is the first of the team to see            +5 each
+lateral        tangential displacement around the nearest fire / 1 m,      +0.2
+               within 3 m of its surface
+optimal        1 if |d − 1 m| ≤ 0.5 m                                      +0.2
+collision      1 if the box touched a fire or the arena's bounds           −10
+=============  ==========================================================  ============
+
+norm: division by Welford's running std of that term (``normalize_center=True`` also
+subtracts the running mean), active after 2,000 drone transitions.  The safety margin is
+the curriculum's: 0.5 + max(0, 5 − c)·0.1 m at level c.  Every number is a
+``RewardConfig`` field (``uavfire.reward``), where each is defined once with its source;
+``disabled_rewards`` switches components off for the ablation.
 
 Start: drones level and at rest at the scenario's spawn points (jitter ≤ 0.5 m),
 altitude 3 m; fires per the scenario.
