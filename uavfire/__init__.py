@@ -2,9 +2,11 @@
 
 import os
 
-# Off-screen rendering defaults to EGL (hardware on a GPU, Mesa in software on a CPU);
-# set before MuJoCo or dm_control pick a GL backend.
-os.environ.setdefault("MUJOCO_GL", "egl")
+from uavfire.glbackend import default_backend  # imports no mujoco
+
+# Off-screen rendering defaults to EGL (hardware on a GPU, Mesa in software on a CPU), or
+# OSMesa where only its library loads; set before MuJoCo or dm_control pick a GL backend.
+os.environ.setdefault("MUJOCO_GL", default_backend())
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 from uavfire.env import FireParallelEnv, FireTeamEnv, TeamEnv, parallel_env, register_gymnasium_ids  # noqa: E402

@@ -1,0 +1,565 @@
+"""Off-screen rendering of the arena and MP4 writing.
+
+``SceneRenderer`` draws one ``FireTeamEnv`` through ``mujoco.Renderer``: lit fires as
+glowing orange-red cylinders (parked pool fires are invisible and far outside every
+camera), the 1 m checker floor as the exploration grid, each drone in its team colour
+with a ground marker and a fading trail of its recent path, and a text overlay
+(scenario, step, the team's fires seen and tiles viewed).  ``FireTeamEnv`` drives the
+trail through the ``reset()`` / ``record()`` hooks; ``record_episodes`` writes whole
+episodes of a policy to an MP4 (H.264, yuv420p) through ``imageio-ffmpeg``.
+
+OpenGL backend
+--------------
+MuJoCo binds its GL backend when ``mujoco`` is first imported, from ``MUJOCO_GL``, and
+cannot switch later in the process.  So ``uavfire.glbackend`` picks one before
+``mujoco`` loads: EGL when libEGL loads (hardware EGL on a GPU, Mesa's software EGL on
+a CPU), else OSMesa.  The first renderer checks that the bound backend works; when it
+does not, the other one is tried in a fresh interpreter, and ``GLBackendError`` names
+the missing system package, or the ``MUJOCO_GL`` value that works instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+
+from uavfire.glbackend import APT_PACKAGES, BACKENDS, GL_LIBRARIES, GL_PACKAGES, library_missing
+from uavfire.scene import TEAM_COLOURS
+
+if TYPE_CHECKING:
+    from uavfire.env import FireTeamEnv
+
+log = logging.getLogger(__name__)
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""obs (N, 58) float32 → actions (N, 3) in [-1, 1]."""
+
+CAMERA_ALIASES = {"chase": "drone_0/chase"}
+"""Short camera names of the CLI → camera names in the model."""
+TRAIL_STEPS = 40
+"""Control steps of path kept per drone (4 s at the default 0.1 s control period)."""
+TRAIL_RADIUS = 0.05  # metres
+TRAIL_ALPHA = 0.85  # alpha of the newest trail segment; the oldest fades to 0
+FIRE_CORE_RGBA = (1.0, 0.22, 0.04, 0.85)  # orange-red; shading keeps the cylinder's shape
+FIRE_CORE_EMISSION = 0.45
+SCORCH_RGBA = (0.3, 0.06, 0.02, 0.6)  # burnt ground under each fire
+SCORCH_PAD = 0.3  # metres: scorch radius = fire radius · 1.2 + this
+DRONE_SHELL_ALPHA = 0.8  # the team-coloured shell, more opaque than the model's so it reads at a distance
+DRONE_MARKER_ALPHA = 0.45  # ground disc below each drone, in its team colour
+DRONE_MARKER_RADIUS = 0.3  # metres
+MAX_GEOMS = 10_000
+ANTIALIAS_SAMPLES = 4  # multisamples with antialias=True; 0 without (4x faster on a CPU)
+
+
+class GLBackendError(RuntimeError):
+    """No off-screen OpenGL backend works; the message names the missing system package."""
+
+
+# --------------------------------------------------------------------------- GL backend
+_backend_checked: str | None = None
+
+
+def bound_backend() -> str:
+    """The GL backend MuJoCo's Python renderer bound to when ``mujoco`` was imported."""
+    from mujoco.rendering.classic import gl_context
+
+    return (getattr(gl_context, "_MUJOCO_GL", "") or "glfw").lower()
+
+
+def _try_current_backend() -> str | None:
+    """Render one 8 × 8 frame of an empty model with the backend MuJoCo is bound to.
+
+    Returns None when it works, else the error."""
+    try:
+        model = mujoco.MjModel.from_xml_string("<mujoco/>")
+        with mujoco.Renderer(model, height=8, width=8) as renderer:
+            renderer.update_scene(mujoco.MjData(model))
+            renderer.render()
+    except Exception as error:  # noqa: BLE001 - any failure means "this backend does not work"
+        return f"{type(error).__name__}: {error}".strip()
+    return None
+
+
+def probe_backend(backend: str, timeout_s: float = 60.0) -> str | None:
+    """Render one small frame with ``backend`` in a fresh interpreter (MuJoCo binds its
+    backend at import, so only a new process can try another one).
+
+    Returns None when it works, else the reason."""
+    if backend in GL_LIBRARIES:
+        missing = library_missing(backend)
+        if missing is not None:
+            return f"its library does not load: {missing}"
+    code = (
+        "import mujoco\n"
+        "model = mujoco.MjModel.from_xml_string('<mujoco/>')\n"
+        "with mujoco.Renderer(model, height=8, width=8) as renderer:\n"
+        "    renderer.update_scene(mujoco.MjData(model))\n"
+        "    renderer.render()\n"
+    )
+    env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
+    try:
+        result = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout_s
+        )
+    except subprocess.TimeoutExpired:
+        return f"rendering a test frame took longer than {timeout_s:.0f} s"
+    if result.returncode == 0:
+        return None
+    lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else f"exit status {result.returncode}"
+
+
+def backend_error_message(reasons: dict[str, str], working: str | None = None) -> str:
+    """The message of ``GLBackendError``: what failed, the packages to install, what works."""
+    parts = []
+    packages = []
+    for backend, reason in reasons.items():
+        if backend in GL_PACKAGES:
+            parts.append(f"{backend.upper()} failed ({reason}); it needs {GL_PACKAGES[backend]}")
+            packages.append(APT_PACKAGES[backend])
+        else:
+            parts.append(f"MUJOCO_GL={backend} failed ({reason})")
+    if working is not None:
+        return (
+            f"off-screen rendering with {'; '.join(parts)}. {working.upper()} works here: "
+            f"run with MUJOCO_GL={working} (set before Python starts)"
+        )
+    install = f" On Debian/Ubuntu: apt-get install {' '.join(packages)}." if packages else ""
+    return (
+        f"no off-screen OpenGL backend works: {'; '.join(parts)}.{install} Then choose one with "
+        "MUJOCO_GL=egl or MUJOCO_GL=osmesa (set before Python starts)."
+    )
+
+
+def ensure_gl_backend() -> str:
+    """Make sure off-screen rendering works in this process; returns the backend.
+
+    ``uavfire`` picks the backend before ``mujoco`` loads (``uavfire.glbackend``: EGL,
+    else OSMesa).  When the bound backend still fails (say libEGL loads but no EGL
+    driver does), the others are tried in fresh interpreters and ``GLBackendError``
+    says which system package is missing, or which ``MUJOCO_GL`` works instead.
+    Checked once per process."""
+    global _backend_checked
+    if _backend_checked is not None:
+        return _backend_checked
+    backend = bound_backend()
+    failure = _try_current_backend()
+    if failure is None:
+        _backend_checked = backend
+        return backend
+    missing = library_missing(backend) if backend in GL_LIBRARIES else None
+    reasons = {backend: f"its library does not load: {missing}" if missing else failure}
+    for other in BACKENDS:
+        if other == backend:
+            continue
+        other_failure = probe_backend(other)
+        if other_failure is None:
+            raise GLBackendError(backend_error_message(reasons, working=other))
+        reasons[other] = other_failure
+    raise GLBackendError(backend_error_message(reasons))
+
+
+# --------------------------------------------------------------------------- overlay
+def _font(size_px: int) -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size_px)
+    except TypeError:  # Pillow < 10.1 has only the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def draw_overlay(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+    """Write ``lines`` in a translucent box at the top left of ``frame`` (H, W, 3) uint8."""
+    from PIL import Image, ImageDraw
+
+    height = frame.shape[0]
+    size_px = max(8, int(round(height / 480 * 15)))
+    font = _font(size_px)
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image, "RGBA")
+    pad = max(2, size_px // 3)
+    line_height = size_px + pad // 2
+    width = max(int(draw.textlength(line, font=font)) for line in lines) if lines else 0
+    box = (pad, pad, pad * 3 + width, pad * 3 + line_height * len(lines) - pad // 2)
+    draw.rectangle(box, fill=(0, 0, 0, 150))
+    for row, line in enumerate(lines):
+        draw.text((pad * 2, pad * 2 + row * line_height), line, font=font, fill=(255, 255, 255, 255))
+    return np.asarray(image)
+
+
+# --------------------------------------------------------------------------- renderer
+def resolve_camera(model: mujoco.MjModel, camera: str) -> str:
+    """The model camera for ``camera`` ("overview", "top", "chase" or a model camera name)."""
+    name = CAMERA_ALIASES.get(camera, camera)
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
+        cameras = [model.camera(i).name for i in range(model.ncam)]
+        raise ValueError(f"unknown camera {camera!r}; allowed: {sorted(CAMERA_ALIASES)} or one of {cameras}")
+    return name
+
+
+class SceneRenderer:
+    """Off-screen renderer of one ``FireTeamEnv``.
+
+    Args:
+        env: the environment to draw; its model and data are read, never changed.
+        width, height: frame size in pixels (at most the model's off-screen buffer,
+            1920 × 1080).
+        shadows: cast shadows from the sun (slower, above all in software rendering).
+        antialias: 4x multisampling; smooth edges, about 4x slower in software rendering.
+        trail_steps: control steps of path drawn behind each drone.
+        overlay: write scenario, step and team progress onto the frame.
+    """
+
+    def __init__(
+        self,
+        env: FireTeamEnv,
+        *,
+        width: int = 640,
+        height: int = 480,
+        shadows: bool = False,
+        antialias: bool = False,
+        trail_steps: int = TRAIL_STEPS,
+        overlay: bool = True,
+    ) -> None:
+        if width < 1 or height < 1:
+            raise ValueError(f"frame size must be positive, got {width} x {height}")
+        ensure_gl_backend()
+        self.env = env
+        model = env.physics.model
+        # The off-screen buffer's multisampling is fixed when the GL context is made, from
+        # the model's visual settings: set it for this renderer only, then put it back.
+        samples = model.vis.quality.offsamples
+        model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
+        try:
+            self._renderer = mujoco.Renderer(model, height=height, width=width, max_geom=MAX_GEOMS)
+        finally:
+            model.vis.quality.offsamples = samples
+        self.size = (int(width), int(height))
+        self.shadows = shadows
+        self.overlay = overlay
+        self.trail_steps = int(trail_steps)
+        self._option = mujoco.MjvOption()
+        self._is_fire = np.asarray(env.physics.geom_is_fire, dtype=bool)
+        self._is_shell = np.zeros(model.ngeom, dtype=bool)
+        for index in range(env.num_drones):
+            shell = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"drone_{index}/shell")
+            if shell >= 0:
+                self._is_shell[shell] = True
+        self._trails: list[deque[np.ndarray]] = []
+        self.reset()
+
+    # ----------------------------------------------------------------- env hooks
+    def reset(self) -> None:
+        """A new episode began: clear the trails and start them at the drones."""
+        self._trails = [deque(maxlen=self.trail_steps + 1) for _ in range(self.env.num_drones)]
+        self.record()
+
+    def record(self) -> None:
+        """A control step passed: add the drones' positions to their trails."""
+        for trail, position in zip(self._trails, self.env.physics.drone_positions()):
+            trail.append(position.copy())
+
+    # ------------------------------------------------------------------ drawing
+    def render(self, camera: str = "overview", *, overlay_lines: Sequence[str] | None = None) -> np.ndarray:
+        """The current state seen from ``camera``: (height, width, 3) uint8 RGB.
+
+        ``overlay_lines`` replaces the default overlay text (``[]`` for none)."""
+        name = resolve_camera(self.env.physics.model, camera)
+        renderer = self._renderer
+        renderer.update_scene(self.env.physics.data, camera=name, scene_option=self._option)
+        scene = renderer.scene
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+        for index in range(scene.nlight):
+            scene.lights[index].castshadow = self.shadows
+        self._style_geoms(scene)
+        self._add_fire_glow(scene)
+        self._add_drone_markers(scene)
+        self._add_trails(scene)
+        frame = renderer.render()
+        if overlay_lines is None:
+            overlay_lines = self.overlay_lines() if self.overlay else []
+        if overlay_lines:
+            frame = draw_overlay(frame, overlay_lines)
+        return frame
+
+    def overlay_lines(self) -> list[str]:
+        """Scenario, step, and the team's fires seen / tiles viewed."""
+        env = self.env
+        task = env.task
+        lit = int(task.fires.lit.sum())
+        tiles_total = int(np.prod(task.reward.grid.shape))
+        lines = [
+            f"Scenario {env.scenario.number}: {env.scenario.name}",
+            f"step {task.step_count}/{env.config.max_steps}",
+            f"fires seen {task.fires_seen}/{lit}   tiles viewed {task.tiles_viewed}/{tiles_total}",
+        ]
+        if task.crash is not None:
+            lines.append(f"crash: {task.crash}")
+        return lines
+
+    def _style_geoms(self, scene: mujoco.MjvScene) -> None:
+        """Lit fires orange-red and glowing, parked ones invisible; drone shells more opaque."""
+        geom_type = int(mujoco.mjtObj.mjOBJ_GEOM)
+        is_fire = self._is_fire
+        is_shell = self._is_shell
+        for index in range(scene.ngeom):
+            geom = scene.geoms[index]
+            if geom.objtype != geom_type:
+                continue
+            if is_shell[geom.objid]:
+                geom.rgba[3] = DRONE_SHELL_ALPHA
+                continue
+            if not is_fire[geom.objid]:
+                continue
+            if geom.rgba[3] <= 0.0 or geom.pos[2] < 0.0:  # parked
+                geom.rgba[3] = 0.0
+                continue
+            geom.rgba[:] = FIRE_CORE_RGBA
+            geom.emission = FIRE_CORE_EMISSION
+
+    def _free_geom(self, scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+        if scene.ngeom >= scene.maxgeom:
+            return None
+        geom = scene.geoms[scene.ngeom]
+        scene.ngeom += 1
+        return geom
+
+    def _add_cylinder(
+        self,
+        scene: mujoco.MjvScene,
+        centre: np.ndarray,
+        radius: float,
+        half_height: float,
+        rgba,
+        emission: float,
+    ) -> None:
+        geom = self._free_geom(scene)
+        if geom is None:
+            return
+        mujoco.mjv_initGeom(
+            geom,
+            mujoco.mjtGeom.mjGEOM_CYLINDER,
+            np.array([radius, half_height, 0.0]),  # MJCF convention: radius, half-height
+            np.asarray(centre, dtype=np.float64),
+            np.eye(3).ravel(),
+            np.asarray(rgba, dtype=np.float32),
+        )
+        geom.emission = emission
+
+    def _add_fire_glow(self, scene: mujoco.MjvScene) -> None:
+        """Burnt ground under each lit fire."""
+        fires = self.env.task.fires
+        centres = fires.lit_centres()
+        radius = float(fires.radius)
+        for x, y in centres:
+            self._add_cylinder(
+                scene, np.array([x, y, 0.005]), radius * 1.2 + SCORCH_PAD, 0.004, SCORCH_RGBA, 0.0
+            )
+
+    def _add_drone_markers(self, scene: mujoco.MjvScene) -> None:
+        """A team-coloured disc on the floor under each drone and a thin drop line to it."""
+        for index, position in enumerate(self.env.physics.drone_positions()):
+            colour = TEAM_COLOURS[index % 2]
+            ground = np.array([position[0], position[1], 0.01])
+            self._add_cylinder(scene, ground, DRONE_MARKER_RADIUS, 0.004, (*colour, DRONE_MARKER_ALPHA), 0.3)
+            geom = self._free_geom(scene)
+            if geom is None:
+                return
+            mujoco.mjv_initGeom(
+                geom,
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).ravel(),
+                np.array([*colour, 0.35], dtype=np.float32),
+            )
+            mujoco.mjv_connector(
+                geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.012, ground, position.astype(np.float64)
+            )
+
+    def _add_trails(self, scene: mujoco.MjvScene) -> None:
+        """Capsules along each drone's recent path, alpha fading with age."""
+        for index, trail in enumerate(self._trails):
+            points = list(trail)
+            colour = TEAM_COLOURS[index % 2]
+            segments = len(points) - 1
+            for age, (start, end) in enumerate(zip(points[:-1], points[1:])):
+                if np.allclose(start, end):
+                    continue
+                geom = self._free_geom(scene)
+                if geom is None:
+                    return
+                alpha = TRAIL_ALPHA * (age + 1) / max(segments, 1)
+                mujoco.mjv_initGeom(
+                    geom,
+                    mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    np.zeros(3),
+                    np.zeros(3),
+                    np.eye(3).ravel(),
+                    np.array([*colour, alpha], dtype=np.float32),
+                )
+                mujoco.mjv_connector(
+                    geom,
+                    mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    TRAIL_RADIUS,
+                    start.astype(np.float64),
+                    end.astype(np.float64),
+                )
+                geom.emission = 0.3
+
+    def close(self) -> None:
+        """Free the GL context."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> SceneRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------- policies
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]³ per drone, seeded."""
+
+    def __init__(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
+
+
+POLICIES: dict[str, Callable[[int | None], Policy] | None] = {
+    "random": RandomPolicy,
+    "orbit": None,  # heuristic baselines arrive with the evaluation issue
+    "lawnmower": None,
+}
+
+
+def make_policy(name: str, seed: int | None = None) -> Policy:
+    """A simple policy by name: ``random`` now; ``orbit`` and ``lawnmower`` come later."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; allowed: {sorted(POLICIES)}")
+    factory = POLICIES[name]
+    if factory is None:
+        available = sorted(n for n, f in POLICIES.items() if f is not None)
+        raise ValueError(
+            f"policy {name!r} is not available yet (it arrives with the heuristic baselines of the "
+            f"evaluation issue); available now: {available}, or --checkpoint PATH"
+        )
+    return factory(seed)
+
+
+def load_checkpoint_policy(path: str | os.PathLike[str], device: str = "cpu") -> Policy:
+    """The deterministic actor of a saved APE2-TD3 (or plain SB3 TD3) model at ``path``.
+
+    ``path`` is the ``.zip`` that SB3's ``save`` wrote (the suffix may be left off)."""
+    path = Path(path)
+    if not path.exists() and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (expected an SB3 .zip)")
+    try:
+        from uavfire.agents.ape2 import APE2TD3 as model_class
+    except ImportError:
+        from stable_baselines3 import TD3 as model_class
+    model = model_class.load(str(path), device=device)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        return np.asarray(actions, dtype=np.float32).reshape(len(obs), 3)
+
+    return policy
+
+
+# --------------------------------------------------------------------------- video
+def record_episodes(
+    scenario: int,
+    policy: Policy,
+    out_path: str | os.PathLike[str],
+    *,
+    episodes: int = 1,
+    steps: int = 300,
+    seed: int = 0,
+    width: int = 640,
+    height: int = 480,
+    fps: int = 10,
+    camera: str = "overview",
+    env_overrides: dict[str, Any] | None = None,
+    num_drones: int = 2,
+    shadows: bool = False,
+) -> Path:
+    """Render ``episodes`` episodes of ``policy`` in ``scenario`` to an MP4 at ``out_path``.
+
+    Each episode gives one frame at reset and one after every control step, up to
+    ``steps`` steps or until it ends (a crash ends it early).  Episode ``k`` is reset
+    with seed ``seed + k``.  Width and height must be even (yuv420p).  Returns the path.
+    """
+    import imageio.v2 as imageio
+
+    from uavfire.env import FireTeamEnv
+
+    if episodes < 1 or steps < 0:
+        raise ValueError(f"episodes must be >= 1 and steps >= 0, got {episodes} and {steps}")
+    if width % 2 or height % 2:
+        raise ValueError(f"width and height must be even for H.264 yuv420p, got {width} x {height}")
+    if fps < 1:
+        raise ValueError(f"fps must be >= 1, got {fps}")
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
+    renderer = SceneRenderer(env, width=width, height=height, shadows=shadows)
+    camera = resolve_camera(env.physics.model, camera)
+    writer = imageio.get_writer(
+        str(out_path),
+        fps=fps,
+        codec="libx264",
+        pixelformat="yuv420p",
+        macro_block_size=2,
+        ffmpeg_log_level="error",
+    )
+    frames = 0
+    started = time.perf_counter()
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            renderer.reset()
+            header = [f"episode {episode + 1}/{episodes}"] if episodes > 1 else []
+            writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
+            frames += 1
+            for _ in range(steps):
+                actions = np.asarray(policy(obs), dtype=np.float64).reshape(env.num_drones, 3)
+                obs, _, terminated, truncated, _ = env.step(actions)
+                renderer.record()
+                writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
+                frames += 1
+                if terminated or truncated:
+                    break
+    finally:
+        writer.close()
+        renderer.close()
+        env.close()
+    elapsed = time.perf_counter() - started
+    log.info(
+        "wrote %s: %d frames %d x %d in %.1f s (%.1f frames/s)",
+        out_path,
+        frames,
+        width,
+        height,
+        elapsed,
+        frames / max(elapsed, 1e-9),
+    )
+    return out_path
