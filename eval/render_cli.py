@@ -1,0 +1,81 @@
+"""``uavfire render``: an MP4 of a policy flying one scenario, rendered off-screen.
+
+    uavfire render --scenario 5 --policy random --out runs/demo/s5_random.mp4
+    uavfire render --scenario 5 --checkpoint runs/s5/checkpoints/final.zip --out s5.mp4 --camera top
+
+One frame at reset and one per control step (0.1 s of simulated time), so ``--fps 10``
+plays in real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+CAMERAS = ("overview", "top", "chase")
+POLICY_NAMES = ("random", "orbit", "lawnmower")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", type=int, required=True, help="scenario 1..6")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", type=Path, help="an SB3 .zip saved by training (APE2-TD3 or TD3)")
+    source.add_argument("--policy", choices=POLICY_NAMES, help="a simple policy instead of a checkpoint")
+    parser.add_argument("--out", type=Path, required=True, help="the MP4 to write")
+    parser.add_argument("--steps", type=int, default=300, help="control steps per episode (default 300)")
+    parser.add_argument("--episodes", type=int, default=1, help="episodes, one after another (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k (default 0)")
+    parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
+    parser.add_argument("--width", type=int, default=640, help="frame width in pixels, even (default 640)")
+    parser.add_argument("--height", type=int, default=480, help="frame height in pixels, even (default 480)")
+    parser.add_argument("--fps", type=int, default=10, help="frames per second of the video (default 10)")
+    parser.add_argument(
+        "--camera",
+        default="overview",
+        help=f"one of {', '.join(CAMERAS)} (chase follows drone 0), or a model camera such as "
+        "drone_1/chase (default overview)",
+    )
+    parser.add_argument("--shadows", action="store_true", help="cast shadows (slower on a CPU)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavfire.cli import UserError
+    from uavfire.render import GLBackendError, load_checkpoint_policy, make_policy
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
+    if args.checkpoint is not None:
+        policy = load_checkpoint_policy(args.checkpoint)
+    else:
+        policy = make_policy(args.policy, seed=args.seed)
+    if args.out.suffix.lower() != ".mp4":
+        raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
+    started = time.perf_counter()
+    try:
+        path = _record(args, policy)
+    except GLBackendError as error:
+        raise UserError(str(error)) from error
+    log.info("uavfire render: %s (%.1f s)", path, time.perf_counter() - started)
+    return 0
+
+
+def _record(args: argparse.Namespace, policy) -> Path:
+    from uavfire.render import record_episodes
+
+    return record_episodes(
+        args.scenario,
+        policy,
+        args.out,
+        episodes=args.episodes,
+        steps=args.steps,
+        seed=args.seed,
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        camera=args.camera,
+        num_drones=args.num_drones,
+        shadows=args.shadows,
+    )

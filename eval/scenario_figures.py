@@ -1,0 +1,165 @@
+"""The paper's Figure 1: each scenario at reset, drones at their spawn points, in 3-D.
+
+``uavfire figures scenarios --out DIR`` (dispatched by ``train/figures_cli.py``) writes
+``scenario_<n>.png`` for every scenario and ``scenarios.png``, a 2 × 3 sheet of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+SHEET_NAME = "scenarios.png"
+SHEET_LAYOUT = (2, 3)  # rows, columns
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="folder for the PNGs")
+    parser.add_argument(
+        "--scenarios", type=int, nargs="+", default=None, help="which scenarios (default: all six)"
+    )
+    parser.add_argument("--width", type=int, default=800, help="picture width in pixels (default 800)")
+    parser.add_argument("--height", type=int, default=600, help="picture height in pixels (default 600)")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed: spawn jitter, random fires")
+    parser.add_argument("--camera", default="overview", help="overview, top or chase (default overview)")
+    parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
+    parser.add_argument("--shadows", action="store_true", help="cast shadows (slower on a CPU)")
+    parser.add_argument("--no-antialias", action="store_true", help="skip 4x multisampling (faster)")
+
+
+def render_scenario(
+    scenario: int,
+    *,
+    width: int = 800,
+    height: int = 600,
+    seed: int = 0,
+    camera: str = "overview",
+    num_drones: int = 2,
+    shadows: bool = False,
+    antialias: bool = True,
+) -> np.ndarray:
+    """One scenario at reset as an (height, width, 3) uint8 picture, without overlay."""
+    from uavfire.env import FireTeamEnv
+    from uavfire.render import SceneRenderer
+
+    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed)
+    env.reset(seed=seed)
+    renderer = SceneRenderer(
+        env, width=width, height=height, shadows=shadows, antialias=antialias, overlay=False
+    )
+    try:
+        return renderer.render(camera)
+    finally:
+        renderer.close()
+        env.close()
+
+
+def scenario_title(scenario: int) -> str:
+    from uavfire.scenarios import get_scenario
+
+    return f"Scenario {scenario}: {get_scenario(scenario).name}"
+
+
+def write_sheet(
+    pictures: Sequence[np.ndarray], titles: Sequence[str], path: Path, layout: tuple[int, int] = SHEET_LAYOUT
+) -> Path:
+    """A ``layout`` grid of ``pictures`` with ``titles`` above them, saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, columns = layout
+    if len(pictures) > rows * columns:
+        raise ValueError(f"{len(pictures)} pictures do not fit a {rows} x {columns} sheet")
+    height, width = pictures[0].shape[:2]
+    panel_width = 4.0  # inches
+    figure, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(panel_width * columns, panel_width * height / width * rows * 1.12),
+        squeeze=False,
+    )
+    for index, axis in enumerate(axes.ravel()):
+        axis.set_axis_off()
+        if index < len(pictures):
+            axis.imshow(pictures[index])
+            axis.set_title(titles[index], fontsize=11)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=150)
+    plt.close(figure)
+    return path
+
+
+def write_scenario_figures(
+    out_dir: Path,
+    scenarios: Sequence[int] | None = None,
+    *,
+    width: int = 800,
+    height: int = 600,
+    seed: int = 0,
+    camera: str = "overview",
+    num_drones: int = 2,
+    shadows: bool = False,
+    antialias: bool = True,
+) -> list[Path]:
+    """``scenario_<n>.png`` for each scenario and the sheet ``scenarios.png``; returns the paths
+    (pictures first, the sheet last)."""
+    import imageio.v2 as imageio
+
+    from uavfire.scenarios import SCENARIOS
+
+    scenarios = list(SCENARIOS) if scenarios is None else list(scenarios)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths, pictures = [], []
+    for scenario in scenarios:
+        picture = render_scenario(
+            scenario,
+            width=width,
+            height=height,
+            seed=seed,
+            camera=camera,
+            num_drones=num_drones,
+            shadows=shadows,
+            antialias=antialias,
+        )
+        path = out_dir / f"scenario_{scenario}.png"
+        imageio.imwrite(path, picture)
+        log.info("wrote %s", path)
+        paths.append(path)
+        pictures.append(picture)
+    sheet = write_sheet(pictures, [scenario_title(s) for s in scenarios], out_dir / SHEET_NAME)
+    log.info("wrote %s", sheet)
+    paths.append(sheet)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavfire.render import GLBackendError
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
+    try:
+        write_scenario_figures(
+            args.out,
+            args.scenarios,
+            width=args.width,
+            height=args.height,
+            seed=args.seed,
+            camera=args.camera,
+            num_drones=args.num_drones,
+            shadows=args.shadows,
+            antialias=not args.no_antialias,
+        )
+    except GLBackendError as error:
+        from uavfire.cli import UserError
+
+        raise UserError(str(error)) from error
+    return 0
