@@ -1,0 +1,147 @@
+"""The training configuration: one typed, frozen dataclass; YAML and CLI override it.
+
+Precedence: defaults < ``--config FILE.yaml`` < explicit command-line flags.  Unknown
+YAML keys are an error that names them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on; written resolved to ``<run>/config.yaml``."""
+
+    scenario: int = 5
+    """Scenario number (1…6, ``uavfire.scenarios``)."""
+    episodes: int = 1000
+    """Paper, "Results": 1000 training episodes (5 curriculum levels × 200)."""
+    episodes_per_level: int = 200
+    """Paper: level = min(5, 1 + episode // episodes_per_level)."""
+    max_steps: int = 300
+    """Paper: 300-step episodes."""
+    learning_starts: int = 20_000
+    """Paper, "Replay and Normalization": replay warm-up of 20,000 transitions (drone rows),
+    uniform random actions; no update before it."""
+    seed: int = 0
+    """Seeds the episode draws, the networks and the exploration noise."""
+    num_envs: int = 1
+    """K simulators stepped together (each drone of each is one batch row)."""
+    num_drones: int = 2
+    """Drones per simulator (paper: 2)."""
+    ape2: bool = True
+    """APE2 action selection; False: plain TD3 with Gaussian exploration noise."""
+    video: bool = True
+    """Render ``videos/final.mp4`` with the final policy at the end."""
+    device: str = "auto"
+    """Torch device: auto, cpu or cuda."""
+    torch_threads: int = 1
+    """Intra-op threads: batches are small, so one thread is as fast and shares the CPU."""
+    net_arch: tuple[int, ...] = (128, 128)
+    """Hidden layers of the actor and of each critic (chosen by ``uavfire bench``)."""
+    batch_size: int = 256
+    """Minibatch of each gradient step."""
+    learning_rate: float = 1e-3
+    """Adam step size of actor and critics (SB3's TD3 default)."""
+    gamma: float = 0.98
+    """Discount: a ~50-step horizon, 5 s of flight."""
+    tau: float = 0.005
+    """Polyak factor of the target networks."""
+    buffer_size: int = 400_000
+    """Replay capacity in transitions (rows)."""
+    train_freq: int = 1
+    """Vector-env steps between updates."""
+    gradient_steps: int = 1
+    """Gradient steps per update: with 2 rows per step, 0.5 updates per transition."""
+    policy_delay: int = 2
+    """TD3's delayed actor: one actor update per this many critic updates."""
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    exploration_noise: float = 0.1
+    """Gaussian action-noise sigma of ``--no-ape2`` (normalised action units)."""
+    ape2_sigmas: tuple[float, ...] = (0.1, 0.2, 0.4)
+    """APE2's fixed noise levels (never annealed)."""
+    ape2_draws: int = 2
+    """Noisy candidates per level."""
+    ape2_energy_coef: float = 0.05
+    """Weight of ‖a − a_prev‖² in the candidate score."""
+    ape2_heuristics: bool = True
+    """Fire-directed heuristic candidates."""
+    checkpoint_every: int = 50
+    """Episodes between checkpoints (one is also written at the end)."""
+    trajectory_every: int = 100
+    """Paper, Figure 5: trajectories sampled every 100 episodes (and the last)."""
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    """Further env overrides (``uavfire.env``), e.g. ``{crash_probability: 0.0}``."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        object.__setattr__(self, "ape2_sigmas", tuple(float(s) for s in self.ape2_sigmas))
+        object.__setattr__(self, "env_overrides", dict(self.env_overrides))
+        positive = ("episodes", "episodes_per_level", "max_steps", "num_envs", "num_drones", "batch_size")
+        positive += ("buffer_size", "train_freq", "policy_delay", "checkpoint_every", "trajectory_every")
+        positive += ("torch_threads",)
+        bad = [name for name in positive if int(getattr(self, name)) < 1]
+        if bad:
+            raise ValueError(f"config field(s) {bad} must be >= 1")
+        if self.learning_starts < 0 or self.gradient_steps < 0:
+            raise ValueError("learning_starts and gradient_steps must be >= 0")
+        if self.device not in DEVICES:
+            raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
+        if not self.net_arch:
+            raise ValueError("net_arch needs at least one hidden layer")
+        if "max_steps" in self.env_overrides:
+            raise ValueError("set max_steps as a config field, not in env_overrides")
+
+    def level(self, episode: int) -> int:
+        """Paper's curriculum: the level (1…5) of the episode with this 0-based index."""
+        return min(5, 1 + episode // self.episodes_per_level)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """Overrides for ``FireTeamEnv``."""
+        return {"max_steps": self.max_steps, **self.env_overrides}
+
+    def to_dict(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in data.items()}
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def field_names() -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(TrainConfig))
+
+
+def from_mapping(data: dict[str, Any], base: TrainConfig | None = None) -> TrainConfig:
+    """Override ``base`` (default: the defaults) with ``data``; unknown keys raise ``ValueError``."""
+    if not isinstance(data, dict):
+        raise ValueError(f"a config must be a mapping of field names to values, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(field_names()))
+    if unknown:
+        raise ValueError(f"unknown config key(s) {unknown}; allowed: {sorted(field_names())}")
+    return dataclasses.replace(base or TrainConfig(), **data)
+
+
+def load_yaml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
+    """Read a YAML file of overrides; a missing file raises ``FileNotFoundError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        return from_mapping(data, base)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+
+
+def save_yaml(config: TrainConfig, path: Path) -> None:
+    path.write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))

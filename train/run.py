@@ -1,0 +1,560 @@
+"""``uavfire train --scenario N``: APE2-TD3 (or plain TD3) over the curriculum, into a run folder.
+
+Run folder (``--out``, default ``runs/<scenario>-<timestamp>``)::
+
+    config.yaml          the resolved TrainConfig
+    metrics.csv          one row per episode (columns: ``METRIC_COLUMNS``)
+    train.log            progress and warnings
+    tensorboard/         episode/* and train/* scalars, x = episode
+    trajectories/        episode_NNNNN.npz, every ``trajectory_every`` episodes and the last
+    checkpoints/         ep-NNNNN/ (model.zip, replay.npz, state.pkl) and LATEST (its name)
+    figures/             the paper's Figures 2–5 (``train.figures``)
+    videos/final.mp4     the final policy, unless --no-video
+
+A checkpoint is written every ``checkpoint_every`` episodes and at the end, each into a
+temporary folder that is then renamed, and ``LATEST`` is replaced atomically after it: a
+run killed at any moment loses at most the episodes since its last checkpoint.
+``--resume`` loads the latest checkpoint (model, optimisers, replay buffer, reward
+normalisers, curriculum, episode counter, RNG states) and cuts ``metrics.csv`` back to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+import os
+import pickle
+import shutil
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from train.config import DEVICES, TrainConfig, from_mapping, load_yaml, save_yaml
+from uavfire.cli import UserError
+from uavfire.reward import TERMS
+
+log = logging.getLogger("uavfire.train")
+
+METRIC_COLUMNS = (
+    "episode",
+    "reward",
+    "length",
+    "success",
+    "crash",
+    "curriculum_level",
+    "distance_to_fire",
+    "distance_to_fire_std",
+    "fires_seen",
+    "tiles_viewed",
+    *(f"reward_{name}" for name in TERMS),
+    "actor_loss",
+    "critic_loss",
+    "timesteps",
+    "wall_time_s",
+)
+ROLLING = 20  # episodes in the progress bar's rolling success rate and reward (paper: 20)
+
+
+# ----------------------------------------------------------------------------- cli
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", type=int, default=None, help="scenario 1..6 (default 5)")
+    parser.add_argument("--episodes", type=int, default=None, help="training episodes (default 1000)")
+    parser.add_argument(
+        "--episodes-per-level", type=int, default=None, help="episodes per curriculum level (default 200)"
+    )
+    parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default 300)")
+    parser.add_argument(
+        "--learning-starts", type=int, default=None, help="random warm-up transitions (default 20000)"
+    )
+    parser.add_argument("--seed", type=int, default=None, help="seed (default 0)")
+    parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<scenario>-<time>)")
+    parser.add_argument("--config", type=Path, default=None, help="YAML file of TrainConfig overrides")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--device", choices=DEVICES, default=None, help="torch device (default auto)")
+    parser.add_argument("--num-envs", type=int, default=None, help="simulators stepped together (default 1)")
+    parser.add_argument("--no-ape2", action="store_true", help="plain TD3 with Gaussian exploration noise")
+    parser.add_argument("--no-video", action="store_true", help="skip the final video")
+
+
+def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    names = {
+        "scenario": "scenario",
+        "episodes": "episodes",
+        "episodes_per_level": "episodes_per_level",
+        "max_steps": "max_steps",
+        "learning_starts": "learning_starts",
+        "seed": "seed",
+        "device": "device",
+        "num_envs": "num_envs",
+    }
+    overrides = {
+        field: getattr(args, attr) for attr, field in names.items() if getattr(args, attr) is not None
+    }
+    if args.no_ape2:
+        overrides["ape2"] = False
+    if args.no_video:
+        overrides["video"] = False
+    return overrides
+
+
+def resolve(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
+    """The config, the run folder and whether to resume; user mistakes raise ``UserError``."""
+    from uavfire.scenarios import get_scenario
+
+    overrides = _cli_overrides(args)
+    if args.resume:
+        if args.out is None:
+            raise UserError("--resume needs --out DIR, the run folder to continue")
+        run_dir = Path(args.out)
+        if latest_checkpoint(run_dir) is None:
+            raise UserError(f"no checkpoint to resume from in {run_dir / 'checkpoints'}")
+        config = load_yaml(run_dir / "config.yaml")
+        if args.config is not None:
+            config = load_yaml(args.config, config)
+        # A resumed run keeps its settings; only the episode budget (and video) may change.
+        changed = {k: v for k, v in overrides.items() if k not in ("episodes", "video")}
+        changed = {k: v for k, v in changed.items() if getattr(config, k) != v}
+        if changed:
+            raise UserError(f"--resume keeps the run's config; these differ from it: {sorted(changed)}")
+        config = from_mapping({k: v for k, v in overrides.items() if k in ("episodes", "video")}, config)
+        return config, run_dir, True
+    config = load_yaml(args.config) if args.config is not None else TrainConfig()
+    config = from_mapping(overrides, config)
+    get_scenario(config.scenario)
+    run_dir = args.out or Path("runs") / f"{config.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if (run_dir / "metrics.csv").exists() or (run_dir / "checkpoints").exists():
+        raise UserError(f"{run_dir} already holds a run: pass --resume to continue it, or another --out")
+    return config, Path(run_dir), False
+
+
+def run(args: argparse.Namespace) -> int:
+    config, run_dir, resume = resolve(args)
+    Trainer(config, run_dir, resume=resume).train()
+    return 0
+
+
+# ----------------------------------------------------------------------------- checkpoints
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    """The checkpoint folder named by ``checkpoints/LATEST``, or None."""
+    pointer = Path(run_dir) / "checkpoints" / "LATEST"
+    if not pointer.is_file():
+        return None
+    folder = pointer.parent / pointer.read_text().strip()
+    return folder if (folder / "state.pkl").is_file() else None
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def save_replay(buffer: Any, path: Path) -> None:
+    """The filled part of an SB3 ``ReplayBuffer`` as ``.npz`` (the allocation is not written)."""
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+    arrays = {
+        name: getattr(buffer, name)[:filled]
+        for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+    }
+    with open(path, "wb") as handle:
+        np.savez(handle, pos=buffer.pos, full=buffer.full, **arrays)
+
+
+def load_replay(buffer: Any, path: Path) -> None:
+    """Fill an SB3 ``ReplayBuffer`` of the same shape from :func:`save_replay`'s file."""
+    with np.load(path) as data:
+        filled = len(data["actions"])
+        if filled > buffer.buffer_size or data["actions"].shape[1:] != buffer.actions.shape[1:]:
+            raise ValueError(f"replay file {path} does not fit the model's buffer")
+        for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+            getattr(buffer, name)[:filled] = data[name]
+        buffer.pos = int(data["pos"])
+        buffer.full = bool(data["full"])
+
+
+# ----------------------------------------------------------------------------- trainer
+class _TqdmHandler(logging.Handler):
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+
+        tqdm.write(self.format(record), file=sys.stderr)
+
+
+class Trainer:
+    """One training run in one folder."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, *, resume: bool = False) -> None:
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.resume = resume
+        self.checkpoint_dir = self.run_dir / "checkpoints"
+        self.trajectory_dir = self.run_dir / "trajectories"
+
+    # -------------------------------------------------------------- setup
+    def _setup_logging(self) -> None:
+        formatter = logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%Y-%m-%d %H:%M:%S")
+        self._handlers = [logging.FileHandler(self.run_dir / "train.log"), _TqdmHandler()]
+        self._handlers[0].setFormatter(formatter)
+        self._handlers[1].setLevel(logging.WARNING)
+        self._handlers[1].setFormatter(logging.Formatter("uavfire train: %(levelname)s: %(message)s"))
+        for handler in self._handlers:
+            log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+    def _teardown_logging(self) -> None:
+        for handler in self._handlers:
+            log.removeHandler(handler)
+            handler.close()
+
+    def _make_env(self) -> Any:
+        from uavfire.agents.vec_env import FireTeamVecEnv
+
+        c = self.config
+        return FireTeamVecEnv(
+            c.scenario,
+            num_sims=c.num_envs,
+            num_drones=c.num_drones,
+            seed=c.seed,
+            curriculum=c.level,
+            **c.env_kwargs(),
+        )
+
+    def _make_model(self, env: Any) -> Any:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        from uavfire.agents.ape2 import APE2TD3, APE2Settings
+
+        c = self.config
+        noise = None
+        if not c.ape2:
+            noise = NormalActionNoise(np.zeros(3), np.full(3, c.exploration_noise))
+        return APE2TD3(
+            "MlpPolicy",
+            env,
+            exploration="ape2" if c.ape2 else "gaussian",
+            ape2=APE2Settings(c.ape2_sigmas, c.ape2_draws, c.ape2_energy_coef, c.ape2_heuristics),
+            ape2_seed=c.seed + 1,
+            learning_rate=c.learning_rate,
+            buffer_size=c.buffer_size,
+            learning_starts=c.learning_starts,
+            batch_size=c.batch_size,
+            tau=c.tau,
+            gamma=c.gamma,
+            train_freq=(c.train_freq, "step"),
+            gradient_steps=c.gradient_steps,
+            action_noise=noise,
+            policy_delay=c.policy_delay,
+            target_policy_noise=c.target_policy_noise,
+            target_noise_clip=c.target_noise_clip,
+            policy_kwargs={"net_arch": list(c.net_arch)},
+            seed=c.seed,
+            device=c.device,
+            verbose=0,
+        )
+
+    # -------------------------------------------------------------- main
+    def train(self) -> Path:
+        """Run (or continue) the schedule; returns the run folder."""
+        import torch as th
+        from stable_baselines3.common.logger import configure
+
+        c = self.config
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._setup_logging()
+        try:
+            th.set_num_threads(c.torch_threads)
+            if c.device == "cuda" and not th.cuda.is_available():
+                raise UserError("--device cuda, but torch sees no CUDA device")
+            save_yaml(c, self.run_dir / "config.yaml")
+            env = self._make_env()
+            if self.resume:
+                model, start_episode, elapsed = self._load(env)
+            else:
+                model, start_episode, elapsed = self._make_model(env), 0, 0.0
+                self._truncate_metrics(0)
+            model.set_logger(configure(str(self.run_dir / "tensorboard"), ["tensorboard"]))
+            self.model, self.env = model, env
+            log.info(
+                "%s scenario %d from episode %d to %d (%s, %s)",
+                "resuming" if self.resume else "training",
+                c.scenario,
+                start_episode,
+                c.episodes,
+                "APE2" if c.ape2 else "Gaussian TD3",
+                model.device,
+            )
+            if start_episode < c.episodes:
+                self._learn(model, env, start_episode, elapsed)
+            else:
+                log.info("nothing to do: %d episodes already trained", start_episode)
+            self._finish(model)
+        finally:
+            self._teardown_logging()
+        return self.run_dir
+
+    def _learn(self, model: Any, env: Any, start_episode: int, elapsed: float) -> None:
+        from stable_baselines3.common.callbacks import BaseCallback
+        from tqdm import tqdm
+
+        trainer = self
+        c = self.config
+        metrics = open(self.run_dir / "metrics.csv", "a", newline="")  # noqa: SIM115 - closed below
+        writer = csv.DictWriter(metrics, fieldnames=METRIC_COLUMNS)
+        if metrics.tell() == 0:
+            writer.writeheader()
+        started = time.perf_counter() - elapsed
+        rows = _recent_rows(self.run_dir / "metrics.csv", ROLLING)
+        recent_success = deque((row["success"] == "1" for row in rows), maxlen=ROLLING)
+        recent_reward = deque((float(row["reward"]) for row in rows), maxlen=ROLLING)
+        bar = tqdm(total=c.episodes, initial=start_episode, unit="ep", dynamic_ncols=True, file=sys.stderr)
+
+        class EpisodeCallback(BaseCallback):
+            def __init__(self) -> None:
+                super().__init__()
+                self.stop = False
+                self.last_checkpoint = start_episode
+
+            def _on_step(self) -> bool:
+                if self.stop:
+                    return False
+                finished = env.pop_episode_summaries()
+                if not finished:
+                    return True
+                losses = model.pop_losses()
+                base = env.episodes_completed - len(finished)
+                for offset, summary in enumerate(finished):
+                    episode = base + offset
+                    if episode >= c.episodes:
+                        break
+                    row = _metrics_row(
+                        episode, summary, losses, model.num_timesteps, time.perf_counter() - started
+                    )
+                    writer.writerow(row)
+                    trainer._log_tensorboard(model, row)
+                    if episode % c.trajectory_every == 0 or episode == c.episodes - 1:
+                        trainer._save_trajectory(episode, summary)
+                    recent_success.append(summary.success)
+                    recent_reward.append(summary.reward)
+                    bar.update(1)
+                    bar.set_postfix(
+                        level=summary.curriculum_level,
+                        success=f"{np.mean(recent_success):.0%}",
+                        reward=f"{np.mean(recent_reward):.1f}",
+                        refresh=False,
+                    )
+                metrics.flush()
+                return True
+
+            def _on_rollout_end(self) -> None:
+                done = min(env.episodes_completed, c.episodes)
+                if self.stop or done == self.last_checkpoint:
+                    return
+                if done >= c.episodes or done - self.last_checkpoint >= c.checkpoint_every:
+                    metrics.flush()
+                    trainer._checkpoint(model, env, done, time.perf_counter() - started)
+                    self.last_checkpoint = done
+                    self.stop = done >= c.episodes
+
+        callback = EpisodeCallback()
+        budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
+        try:
+            model.learn(budget, callback=callback, log_interval=None, reset_num_timesteps=not self.resume)
+        finally:
+            bar.close()
+            metrics.close()
+        if not callback.stop:
+            raise RuntimeError(f"training stopped early after {env.episodes_completed} episodes")
+        self.wall_time_s = time.perf_counter() - started
+        log.info("trained %d episodes in %.0f s", c.episodes, self.wall_time_s)
+
+    # -------------------------------------------------------------- per episode
+    def _log_tensorboard(self, model: Any, row: dict[str, Any]) -> None:
+        for name in ("reward", "length", "success", "distance_to_fire", "fires_seen", "tiles_viewed"):
+            model.logger.record(f"episode/{name}", float(row[name]))
+        model.logger.record("episode/curriculum_level", row["curriculum_level"])
+        for name in TERMS:
+            model.logger.record(f"reward/{name}", row[f"reward_{name}"])
+        for name in ("actor_loss", "critic_loss"):
+            if not math.isnan(row[name]):
+                model.logger.record(f"losses/{name}", row[name])
+        model.logger.dump(step=row["episode"])
+
+    def _save_trajectory(self, episode: int, summary: Any) -> None:
+        self.trajectory_dir.mkdir(exist_ok=True)
+        np.savez(
+            self.trajectory_dir / f"episode_{episode:05d}.npz",
+            episode=episode,
+            positions=summary.positions,
+            fire_centers=summary.fire_centers,
+            fire_radius=summary.fire_radius,
+            arena_size=np.asarray(self.env.sims[0].physics.arena_size, dtype=np.float64),
+            success=summary.success,
+            crash=str(summary.crash or ""),
+        )
+
+    # -------------------------------------------------------------- checkpoints
+    def _checkpoint(self, model: Any, env: Any, episode: int, elapsed: float) -> Path:
+        import torch as th
+
+        self.checkpoint_dir.mkdir(exist_ok=True)
+        name = f"ep-{episode:05d}"
+        final = self.checkpoint_dir / name
+        temporary = self.checkpoint_dir / f".{name}.tmp"
+        shutil.rmtree(temporary, ignore_errors=True)
+        temporary.mkdir()
+        model.save(temporary / "model.zip")
+        save_replay(model.replay_buffer, temporary / "replay.npz")
+        state = {
+            "episode": episode,
+            "elapsed_s": elapsed,
+            "env": env.state_dict(),
+            "torch_rng": th.get_rng_state(),
+            "numpy_rng": np.random.get_state(),  # noqa: NPY002 - SB3 action noise uses it
+            "action_space_rng": model.action_space.np_random.bit_generator.state,
+            "ape2_rng": model.ape2_rng.bit_generator.state,
+        }
+        with open(temporary / "state.pkl", "wb") as handle:
+            pickle.dump(state, handle)
+        shutil.rmtree(final, ignore_errors=True)
+        os.replace(temporary, final)
+        _atomic_write_text(self.checkpoint_dir / "LATEST", name + "\n")
+        for old in self.checkpoint_dir.glob("ep-*"):
+            if old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        log.info("checkpoint %s (%.0f s)", final, elapsed)
+        return final
+
+    def _load(self, env: Any) -> tuple[Any, int, float]:
+        import torch as th
+
+        from uavfire.agents.ape2 import APE2TD3
+
+        folder = latest_checkpoint(self.run_dir)
+        if folder is None:
+            raise UserError(f"no checkpoint to resume from in {self.checkpoint_dir}")
+        with open(folder / "state.pkl", "rb") as handle:
+            state = pickle.load(handle)  # noqa: S301 - our own file
+        env.load_state_dict(state["env"])
+        model = APE2TD3.load(folder / "model.zip", env=env, device=self.config.device)
+        load_replay(model.replay_buffer, folder / "replay.npz")
+        model._last_obs = None  # the sims restart the interrupted episodes
+        th.set_rng_state(state["torch_rng"])
+        np.random.set_state(state["numpy_rng"])  # noqa: NPY002 - SB3 action noise uses it
+        model.action_space.np_random.bit_generator.state = state["action_space_rng"]
+        model.ape2_rng.bit_generator.state = state["ape2_rng"]
+        episode = int(state["episode"])
+        self._truncate_metrics(episode)
+        for path in self.trajectory_dir.glob("episode_*.npz"):
+            if int(path.stem.split("_")[1]) >= episode:
+                path.unlink()
+        log.info("resumed from %s at episode %d", folder, episode)
+        return model, episode, float(state["elapsed_s"])
+
+    def _truncate_metrics(self, episode: int) -> None:
+        """Keep the header and the rows of episodes < ``episode`` (written atomically)."""
+        path = self.run_dir / "metrics.csv"
+        rows: list[dict[str, str]] = []
+        if path.exists():
+            with open(path, newline="") as handle:
+                rows = [row for row in csv.DictReader(handle) if int(row["episode"]) < episode]
+        temporary = path.with_name(".metrics.csv.tmp")
+        with open(temporary, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=METRIC_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(temporary, path)
+
+    # -------------------------------------------------------------- the end
+    def _finish(self, model: Any) -> None:
+        from train.figures import make_figures
+
+        try:
+            paths = make_figures(self.run_dir)
+            log.info("figures: %s", ", ".join(str(p) for p in paths))
+        except Exception as error:  # a figure failure must not lose the run
+            log.warning("figures failed: %s: %s", type(error).__name__, error)
+        if self.config.video:
+            self._video(model)
+
+    def _video(self, model: Any) -> None:
+        c = self.config
+        try:
+            from uavfire.render import record_episodes
+        except ImportError as error:
+            log.warning("no video: uavfire.render.record_episodes is unavailable (%s)", error)
+            return
+        try:
+            policy = final_policy(model, c)
+            path = record_episodes(
+                c.scenario,
+                policy,
+                self.run_dir / "videos" / "final.mp4",
+                episodes=1,
+                steps=c.max_steps,
+                seed=c.seed,
+                env_overrides={**c.env_kwargs(), "curriculum_level": 5},
+                num_drones=c.num_drones,
+            )
+            log.info("video: %s", path)
+        except Exception as error:  # a rendering failure must not lose the run
+            log.warning("video failed (the run is kept): %s: %s", type(error).__name__, error)
+
+
+def final_policy(model: Any, config: TrainConfig) -> Any:
+    """The trained team policy, obs (N, D) float32 → actions (N, 3): deterministic APE2
+    selection (actor action and heuristics, scored by the reward predictor and critics)
+    when the run used APE2, the actor alone otherwise."""
+    from uavfire.agents.ape2 import candidate_predictor
+    from uavfire.env import FireTeamEnv
+
+    policy = model.policy
+    if config.ape2:
+        probe = FireTeamEnv(
+            config.scenario, num_drones=config.num_drones, **config.env_kwargs(), curriculum_level=5
+        )
+        policy.reward_predictor = candidate_predictor(probe.reward_predictor)
+        policy.selection = "ape2"
+    else:
+        policy.selection = "actor"
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        return np.asarray(actions, dtype=np.float32)
+
+    return act
+
+
+def _metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps: int, wall: float) -> dict:
+    row = {
+        "episode": episode,
+        "reward": summary.reward,
+        "length": summary.length,
+        "success": int(summary.success),
+        "crash": summary.crash or "",
+        "curriculum_level": summary.curriculum_level,
+        "distance_to_fire": summary.distance_mean,
+        "distance_to_fire_std": summary.distance_std,
+        "fires_seen": summary.fires_seen,
+        "tiles_viewed": summary.tiles_viewed,
+        "actor_loss": losses["actor_loss"],
+        "critic_loss": losses["critic_loss"],
+        "timesteps": timesteps,
+        "wall_time_s": round(wall, 2),
+    }
+    for name in TERMS:
+        row[f"reward_{name}"] = summary.reward_terms.get(name, 0.0)
+    return row
+
+
+def _recent_rows(path: Path, count: int) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as handle:
+        return list(deque(csv.DictReader(handle), maxlen=count))

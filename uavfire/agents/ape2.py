@@ -1,0 +1,348 @@
+"""APE2-TD3: SB3's TD3 with Augmented Policy Exploration and Evaluation.
+
+Paper, "Policy and Candidate Selection": per drone row the actor proposes an action;
+candidates are that action, copies with Gaussian noise at several fixed (never
+annealed) levels, and fire-directed heuristic actions (toward the nearest known fire
+when far, around it in the monitoring band, away from it inside the safety margin).
+Each candidate's score is
+
+    predicted immediate reward + mean over the critics of Q(s, a) − energy_coef · ‖a − a_prev‖²
+
+and the best is executed; the executed action is what the replay buffer stores.
+
+Only two hooks change: ``APE2TD3._sample_action`` (training) and
+``APE2Policy._predict`` (evaluation with ``selection="ape2"``).  SB3's ``train()`` —
+twin critics, clipped double-Q targets, delayed actor, target smoothing — is kept; a thin
+wrapper only reads its losses so the trainer can log them per episode.
+
+The immediate-reward predictor is a candidate scorer
+``(observations (B, D), candidates (B, C, 3)) → (B, C)``; ``FireTeamVecEnv`` provides one
+(``predict_immediate_reward``) and :func:`candidate_predictor` adapts a per-row predictor
+such as ``FireTeamEnv.reward_predictor``.  The heuristics read the fire geometry
+(arena size, fire radius, box half-extent, optimal distance, safety margin) from the
+predictor object, so the agent never reaches into a simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import TD3
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.td3.policies import TD3Policy
+
+from uavfire import observation as obs_layout
+
+CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
+SELECTIONS = ("actor", "ape2")
+
+# Heuristic candidates, per regime: (angle from the unit vector toward the fire, radians;
+# speed as a fraction of full command).  Four per regime keeps the candidate array square.
+_TOWARD = ((0.0, 1.0), (0.0, 0.5), (np.pi / 4, 1.0), (-np.pi / 4, 1.0))
+_AROUND = ((np.pi / 2, 1.0), (-np.pi / 2, 1.0), (np.pi / 2, 0.8), (-np.pi / 2, 0.8))
+_AWAY = ((np.pi, 1.0), (np.pi, 0.5), (3 * np.pi / 4, 1.0), (-3 * np.pi / 4, 1.0))
+NUM_HEURISTICS = 4
+
+
+@dataclass(frozen=True)
+class APE2Settings:
+    """Candidate generation and scoring (the paper gives no numbers; these are choices)."""
+
+    noise_sigmas: tuple[float, ...] = (0.1, 0.2, 0.4)
+    """Fixed Gaussian noise levels on the actor's action (normalised action units)."""
+    draws_per_sigma: int = 2
+    """Noisy candidates drawn per level."""
+    energy_coef: float = 0.05
+    """Weight of ‖a − a_prev‖² in the score (a_prev: the row's last executed action)."""
+    heuristics: bool = True
+    """Include the fire-directed heuristic candidates."""
+
+    @property
+    def num_candidates(self) -> int:
+        return 1 + len(self.noise_sigmas) * self.draws_per_sigma + (NUM_HEURISTICS if self.heuristics else 0)
+
+
+def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> CandidateScorer:
+    """Adapt a row predictor ``(obs (B, D), actions (B, 3)) → (B,)`` to a candidate scorer."""
+
+    def score(observations: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        count = candidates.shape[1]
+        flat = predictor(np.repeat(observations, count, axis=0), candidates.reshape(-1, 3))
+        return np.asarray(flat, dtype=np.float64).reshape(-1, count)
+
+    score.geometry = predictor  # type: ignore[attr-defined]
+    return score
+
+
+def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Fire-directed candidates (B, 4, 3) and their validity (B,) (False: no fire known).
+
+    ``geometry`` carries ``arena_size`` (3,), ``fire_radius``, ``box_half_extent`` (m),
+    ``safety_margin`` (m) and ``config.optimal_distance`` (m), e.g. an
+    ``ImmediateRewardPredictor``.  Far from the fire (beyond d*): toward it; inside the
+    safety margin: away from it; in between: around it (lateral patrol).  Altitude is held.
+    """
+    observations = np.asarray(observations, dtype=np.float64)
+    arena = np.asarray(geometry.arena_size, dtype=np.float64)
+    position = observations[:, obs_layout.OWN_POSITION][:, :2] * arena[:2]
+    fire = observations[:, obs_layout.NEAREST_FIRE][:, :2] * arena[:2]
+    known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
+    offset = fire - position
+    centre_distance = np.linalg.norm(offset, axis=1)
+    toward = offset / np.maximum(centre_distance, 1e-9)[:, None]
+    surface_distance = centre_distance - geometry.fire_radius - geometry.box_half_extent
+    far = surface_distance > geometry.config.optimal_distance
+    close = surface_distance < geometry.safety_margin
+    table = np.where(
+        far[:, None, None],
+        np.array(_TOWARD)[None],
+        np.where(close[:, None, None], np.array(_AWAY)[None], np.array(_AROUND)[None]),
+    )  # (B, 4, 2)
+    angle, speed = table[..., 0], table[..., 1]
+    cos, sin = np.cos(angle), np.sin(angle)
+    x = (cos * toward[:, None, 0] - sin * toward[:, None, 1]) * speed
+    y = (sin * toward[:, None, 0] + cos * toward[:, None, 1]) * speed
+    candidates = np.stack([x, y, np.zeros_like(x)], axis=2)
+    return candidates, known
+
+
+def build_candidates(
+    actor_actions: np.ndarray,
+    observations: np.ndarray,
+    settings: APE2Settings,
+    rng: np.random.Generator | None,
+    geometry: Any | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """All candidates (B, C, 3), clipped to [−1, 1], and their validity mask (B, C).
+
+    Order: actor action, noisy copies (sigma-major), heuristics.  With ``rng=None`` the
+    noisy copies are left out (deterministic selection)."""
+    batch = len(actor_actions)
+    parts = [actor_actions[:, None, :]]
+    masks = [np.ones((batch, 1), dtype=bool)]
+    if rng is not None and settings.noise_sigmas and settings.draws_per_sigma > 0:
+        sigmas = np.repeat(np.asarray(settings.noise_sigmas, dtype=np.float64), settings.draws_per_sigma)
+        noise = rng.standard_normal((batch, len(sigmas), 3)) * sigmas[None, :, None]
+        parts.append(actor_actions[:, None, :] + noise)
+        masks.append(np.ones((batch, len(sigmas)), dtype=bool))
+    if settings.heuristics and geometry is not None:
+        heuristic, known = heuristic_candidates(observations, geometry)
+        parts.append(heuristic)
+        masks.append(np.repeat(known[:, None], NUM_HEURISTICS, axis=1))
+    return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0), np.concatenate(masks, axis=1)
+
+
+def score_candidates(
+    critic: Any,
+    observations: th.Tensor,
+    candidates: np.ndarray,
+    valid: np.ndarray,
+    immediate: np.ndarray | None,
+    previous: np.ndarray | None,
+    energy_coef: float,
+) -> np.ndarray:
+    """Scores (B, C): immediate + mean_k Q_k(s, a) − energy_coef·‖a − a_prev‖²; invalid → −inf."""
+    batch, count, _ = candidates.shape
+    with th.no_grad():
+        obs = observations.repeat_interleave(count, dim=0)
+        acts = th.as_tensor(candidates.reshape(-1, 3), dtype=obs.dtype, device=obs.device)
+        q_values = th.cat(critic(obs, acts), dim=1).mean(dim=1)
+    scores = q_values.cpu().numpy().astype(np.float64).reshape(batch, count)
+    if immediate is not None:
+        scores = scores + immediate
+    if previous is not None and energy_coef:
+        scores = scores - energy_coef * np.sum((candidates - previous[:, None, :]) ** 2, axis=2)
+    return np.where(valid, scores, -np.inf)
+
+
+class APE2Policy(TD3Policy):
+    """TD3's policy with an evaluation-time APE2 selection.
+
+    ``selection="actor"`` (default) is stock TD3.  ``selection="ape2"`` scores the
+    actor's action and the heuristics (and, when not deterministic, the noisy copies)
+    with ``reward_predictor`` and the critics; the energy term is left out (no previous
+    action at evaluation).  Set ``selection`` and ``reward_predictor`` as attributes.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.selection = "actor"
+        self.reward_predictor: CandidateScorer | None = None
+        self.ape2_settings = APE2Settings()
+        self.eval_rng = np.random.default_rng(0)
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        actions = self.actor(observation)
+        if self.selection == "actor":
+            return actions
+        if self.selection != "ape2":
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
+        obs_np = observation.detach().cpu().numpy()
+        chosen = select_action(
+            self.critic,
+            observation,
+            obs_np,
+            actions.detach().cpu().numpy(),
+            self.ape2_settings,
+            None if deterministic else self.eval_rng,
+            self.reward_predictor,
+            None,
+        )
+        return th.as_tensor(chosen, dtype=actions.dtype, device=actions.device)
+
+
+def select_action(
+    critic: Any,
+    observations: th.Tensor,
+    obs_np: np.ndarray,
+    actor_actions: np.ndarray,
+    settings: APE2Settings,
+    rng: np.random.Generator | None,
+    reward_predictor: CandidateScorer | None,
+    previous: np.ndarray | None,
+) -> np.ndarray:
+    """The argmax candidate per row (B, 3), in [−1, 1]."""
+    geometry = getattr(reward_predictor, "geometry", None)
+    candidates, valid = build_candidates(actor_actions, obs_np, settings, rng, geometry)
+    immediate = reward_predictor(obs_np, candidates) if reward_predictor is not None else None
+    scores = score_candidates(
+        critic, observations, candidates, valid, immediate, previous, settings.energy_coef
+    )
+    best = np.argmax(scores, axis=1)
+    return candidates[np.arange(len(best)), best]
+
+
+class APE2TD3(TD3):
+    """TD3 whose exploration is APE2 (``exploration="ape2"``) or Gaussian noise
+    (``exploration="gaussian"``, stock TD3 with ``action_noise``).
+
+    :param reward_predictor: candidate scorer ``(obs (B, D), cand (B, C, 3)) → (B, C)``;
+        default: the env's ``predict_immediate_reward`` when it has one.
+    :param ape2: candidate settings (:class:`APE2Settings`).
+    :param exploration: "ape2" or "gaussian".
+    :param ape2_seed: seed of the noise generator of the candidates.
+    Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
+    random actions, as SB3.
+    """
+
+    policy_aliases = {"MlpPolicy": APE2Policy}  # noqa: RUF012 - SB3's class attribute
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        *args: Any,
+        reward_predictor: CandidateScorer | None = None,
+        ape2: APE2Settings | None = None,
+        exploration: str = "ape2",
+        ape2_seed: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if exploration not in ("ape2", "gaussian"):
+            raise ValueError(f"exploration must be 'ape2' or 'gaussian', got {exploration!r}")
+        self.exploration = exploration
+        self.ape2 = ape2 or APE2Settings()
+        self.ape2_rng = np.random.default_rng(ape2_seed)
+        self.reward_predictor = reward_predictor
+        self._previous_actions: np.ndarray | None = None
+        self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._attach_predictor(self.env)
+
+    def _attach_predictor(self, env: Any) -> None:
+        if self.reward_predictor is None and env is not None and hasattr(env, "predict_immediate_reward"):
+            scorer = env.predict_immediate_reward
+            self.reward_predictor = _with_geometry(scorer, env.reward_predictor)
+        if isinstance(self.policy, APE2Policy):
+            self.policy.reward_predictor = self.reward_predictor
+            self.policy.ape2_settings = self.ape2
+
+    def set_env(self, env: Any, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self.reward_predictor = None
+        self._attach_predictor(env)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "reward_predictor", "_previous_actions", "ape2_rng"]
+
+    # ------------------------------------------------------------ the hook
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.exploration == "gaussian" or self.num_timesteps < learning_starts:
+            action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+        else:
+            assert self._last_obs is not None, "self._last_obs was not set"
+            obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
+            with th.no_grad():
+                actor_actions = self.actor(obs_tensor).cpu().numpy()
+            previous = self._previous(n_envs)
+            buffer_action = select_action(
+                self.critic,
+                obs_tensor,
+                np.asarray(self._last_obs, dtype=np.float32),
+                actor_actions,
+                self.ape2,
+                self.ape2_rng,
+                self.reward_predictor,
+                previous,
+            ).astype(np.float32)
+            # Action space is Box(-1, 1): the scaled (buffer) action is the executed one.
+            action = self.policy.unscale_action(buffer_action)
+        self._previous(n_envs)[:] = buffer_action
+        return action, buffer_action
+
+    def _previous(self, n_envs: int) -> np.ndarray:
+        if self._previous_actions is None or len(self._previous_actions) != n_envs:
+            self._previous_actions = np.zeros((n_envs, 3), dtype=np.float32)
+        return self._previous_actions
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self._previous_actions is not None and len(self._previous_actions) == len(dones):
+            self._previous_actions[np.asarray(dones, dtype=bool)] = 0.0  # a new episode has no a_prev
+
+    # ------------------------------------------------------------ losses
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """SB3's TD3 update, unchanged; its mean losses are added to ``loss_totals``."""
+        values = self.logger.name_to_value
+        values.pop("train/actor_loss", None)  # TD3 records it only in steps with an actor update
+        self.logger.name_to_excluded.pop("train/actor_loss", None)
+        super().train(gradient_steps, batch_size)
+        for name in ("actor_loss", "critic_loss"):
+            if f"train/{name}" in values:
+                self.loss_totals[name][0] += float(values[f"train/{name}"]) * gradient_steps
+                self.loss_totals[name][1] += gradient_steps
+
+    def pop_losses(self) -> dict[str, float]:
+        """Mean actor and critic loss since the last call (NaN when no update ran)."""
+        out = {
+            name: (total / count if count else float("nan"))
+            for name, (total, count) in self.loss_totals.items()
+        }
+        self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
+        return out
+
+
+def _with_geometry(scorer: CandidateScorer, geometry: Any) -> CandidateScorer:
+    def score(observations: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        return scorer(observations, candidates)
+
+    score.geometry = geometry  # type: ignore[attr-defined]
+    return score
