@@ -1,0 +1,174 @@
+"""Non-learned baseline policies: random, lawnmower sweep, perimeter orbit.
+
+Each maps a team's observations (N, 58) to actions (N, 3), like a trained policy, and
+reads only what a drone observes (its position, the known fires); geometry a drone
+cannot observe — the fire radius, the speed scale — comes from the env at construction.
+``make_baseline(name, env)`` builds one for a ``FireTeamEnv``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavfire import observation as obs_layout
+
+BASELINES = ("random", "lawnmower", "orbit")
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^3, from its own seeded generator."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, (len(observations), 3))
+
+
+class _Geometry:
+    def __init__(self, env) -> None:
+        self.arena = env.physics.arena_size.copy()
+        self.max_step = env.task.max_step.copy()  # metres per step at full command
+        self.fire_radius = float(env.task.fires.radius)
+        self.box_half = float(env.task.box_half)
+        self.optimal = env.reward_config.optimal_distance
+        self.altitude = env.scenario.spawn_altitude
+        dynamics = env.physics.dynamics
+        self.speed_scale = np.array(
+            [dynamics.max_horizontal_speed, dynamics.max_horizontal_speed, dynamics.max_vertical_speed]
+        )
+
+    BRAKING = 3.0  # m/s², well inside what a 35° tilt can brake (6.9 m/s²)
+    LAG = 0.5  # s, the velocity loop's time constant (1 / velocity_gain)
+    CRUISE = 6.0  # m/s
+
+    def stopping_speed(self, distance: float) -> float:
+        """Largest speed (m/s) from which the drone stops within ``distance`` (m):
+        d = v·lag + v²/(2·braking), solved for v, capped at the cruise speed."""
+        a, lag = self.BRAKING, self.LAG
+        return min(self.CRUISE, a * (-lag + np.sqrt(lag * lag + 2.0 * max(distance, 0.0) / a)))
+
+    def velocity_towards(self, position: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Velocity (m/s) toward ``target`` at a speed from which the drone still stops on it."""
+        gap = target - position
+        distance = float(np.linalg.norm(gap))
+        if distance < 1e-6:
+            return np.zeros(3)
+        return gap / distance * self.stopping_speed(distance)
+
+    def command_towards(self, position: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return self.normalised(self.velocity_towards(position, target))
+
+    def normalised(self, velocity: np.ndarray) -> np.ndarray:
+        """Velocity (m/s) → normalised action."""
+        return np.clip(velocity / self.speed_scale, -1.0, 1.0)
+
+
+class LawnmowerPolicy(_Geometry):
+    """Boustrophedon sweep: each drone sweeps its half of the arena in lanes 2 m apart,
+    at its spawn altitude, lanes along y, moving on when within 0.5 m of a waypoint."""
+
+    LANE = 2.0
+    MARGIN = 1.0
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        n = env.num_drones
+        self.routes = []
+        width, depth = self.arena[:2]
+        for drone in range(n):
+            side = drone % 2
+            x_low, x_high = (
+                (self.MARGIN, width / 2 - self.MARGIN)
+                if side == 0
+                else (width / 2 + self.MARGIN, width - self.MARGIN)
+            )
+            lanes = np.arange(x_low, x_high + 1e-9, self.LANE)
+            if side == 1:
+                lanes = lanes[::-1]
+            route = []
+            for index, x in enumerate(lanes):
+                ys = (
+                    (self.MARGIN, depth - self.MARGIN)
+                    if index % 2 == 0
+                    else (depth - self.MARGIN, self.MARGIN)
+                )
+                route += [(x, ys[0], self.altitude), (x, ys[1], self.altitude)]
+            self.routes.append(np.array(route))
+        self.reset()
+
+    def reset(self) -> None:
+        self.waypoint = np.zeros(len(self.routes), dtype=int)
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        actions = np.zeros((len(observations), 3))
+        for drone, obs in enumerate(observations):
+            position = obs[obs_layout.OWN_POSITION] * self.arena
+            route = self.routes[drone]
+            target = route[self.waypoint[drone] % len(route)]
+            if np.linalg.norm(target[:2] - position[:2]) < 0.5:
+                self.waypoint[drone] += 1
+                target = route[self.waypoint[drone] % len(route)]
+            actions[drone] = self.command_towards(position, target)
+        return actions
+
+
+class OrbitPolicy(_Geometry):
+    """Perimeter orbit: circle the nearest known fire at the optimal distance d* from its
+    surface (counter-clockwise for left starters, clockwise for right), at the tangential
+    speed a 35° tilt can hold on that circle; with no fire known, fly toward the arena's
+    centre line to search."""
+
+    LATERAL_ACCELERATION = 0.6 * 9.81 * np.tan(np.radians(35.0))  # m/s², 60 % of the tilt limit
+
+    LEAD = 0.7  # rad: the carrot's lead along the circle
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        actions = np.zeros((len(observations), 3))
+        radius = self.fire_radius + self.box_half + self.optimal  # orbit radius about the axis, m
+        orbit_speed = np.sqrt(self.LATERAL_ACCELERATION * radius)  # m/s that the circle allows
+        for drone, obs in enumerate(observations):
+            position = obs[obs_layout.OWN_POSITION] * self.arena
+            fire = obs[obs_layout.NEAREST_FIRE] * self.arena
+            if not np.any(obs[obs_layout.NEAREST_FIRE]):
+                target = np.array([self.arena[0] / 2, position[1], self.altitude])
+                actions[drone] = self.command_towards(position, target)
+                continue
+            # Pure pursuit of a carrot on the circle, LEAD ahead of the drone's bearing; the
+            # brake-aware speed keeps it from overshooting onto the fire.
+            offset = position[:2] - fire[:2]
+            bearing = np.arctan2(offset[1], offset[0])
+            direction = 1.0 if drone % 2 == 0 else -1.0
+            carrot = fire[:2] + radius * np.array(
+                [np.cos(bearing + direction * self.LEAD), np.sin(bearing + direction * self.LEAD)]
+            )
+            target = np.array([*carrot, self.altitude])
+            velocity = self.velocity_towards(position, target)
+            # Never close on the fire faster than the drone can stop at the circle.
+            outward = offset / max(float(np.linalg.norm(offset)), 1e-6)
+            inward = -float(velocity[:2] @ outward)
+            allowed = self.stopping_speed(float(np.linalg.norm(offset)) - radius)
+            if inward > allowed:
+                velocity[:2] += outward * (inward - allowed)
+            speed = np.linalg.norm(velocity[:2])
+            if speed > orbit_speed and np.linalg.norm(offset) < radius + 1.5:
+                velocity[:2] *= orbit_speed / speed
+            actions[drone] = self.normalised(velocity)
+        return actions
+
+
+def make_baseline(name: str, env, seed: int = 0):
+    """A baseline policy by name for ``env`` (a ``FireTeamEnv``)."""
+    if name == "random":
+        return RandomPolicy(seed)
+    if name == "lawnmower":
+        return LawnmowerPolicy(env)
+    if name == "orbit":
+        return OrbitPolicy(env)
+    raise ValueError(f"unknown baseline {name!r}; available: {list(BASELINES)}")
