@@ -1,13 +1,10 @@
 """uavfire: MuJoCo quadrotor teams monitoring wildfires, and the RL stack that trains them."""
 
-import os
-
-from uavfire.glbackend import default_backend  # imports no mujoco
+from uavfire.glbackend import select_backend  # imports no mujoco
 
 # Off-screen rendering defaults to EGL (hardware on a GPU, Mesa in software on a CPU), or
 # OSMesa where only its library loads; set before MuJoCo or dm_control pick a GL backend.
-os.environ.setdefault("MUJOCO_GL", default_backend())
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+select_backend()
 
 from uavfire.env import FireParallelEnv, FireTeamEnv, TeamEnv, parallel_env, register_gymnasium_ids  # noqa: E402
 from uavfire.scenarios import SCENARIOS, Scenario, get_scenario  # noqa: E402

@@ -33,7 +33,14 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from uavfire.glbackend import APT_PACKAGES, BACKENDS, GL_LIBRARIES, GL_PACKAGES, library_missing
+from uavfire.glbackend import (
+    APT_PACKAGES,
+    BACKENDS,
+    GL_LIBRARIES,
+    GL_PACKAGES,
+    GLBackendError,
+    library_missing,
+)
 from uavfire.scene import TEAM_COLOURS
 
 if TYPE_CHECKING:
@@ -57,12 +64,11 @@ SCORCH_PAD = 0.3  # metres: scorch radius = fire radius · 1.2 + this
 DRONE_SHELL_ALPHA = 0.8  # the team-coloured shell, more opaque than the model's so it reads at a distance
 DRONE_MARKER_ALPHA = 0.45  # ground disc below each drone, in its team colour
 DRONE_MARKER_RADIUS = 0.3  # metres
+DROP_LINE_RADIUS = 0.012  # metres: the thin line from a drone down to its marker
+DROP_LINE_ALPHA = 0.35
+DISC_HALF_THICKNESS = 0.004  # metres: scorch marks and drone markers lie flat on the floor
 MAX_GEOMS = 10_000
 ANTIALIAS_SAMPLES = 4  # multisamples with antialias=True; 0 without (4x faster on a CPU)
-
-
-class GLBackendError(RuntimeError):
-    """No off-screen OpenGL backend works; the message names the missing system package."""
 
 
 # --------------------------------------------------------------------------- GL backend
@@ -328,65 +334,78 @@ class SceneRenderer:
             geom.rgba[:] = FIRE_CORE_RGBA
             geom.emission = FIRE_CORE_EMISSION
 
-    def _free_geom(self, scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+    @staticmethod
+    def _add_decor(
+        scene: mujoco.MjvScene, geom_type: mujoco.mjtGeom, rgba: Sequence[float], emission: float
+    ) -> mujoco.MjvGeom | None:
+        """A new decoration geom at the end of ``scene`` (None when the scene is full).
+
+        ``mjv_initGeom`` leaves the object fields alone, and scene slots are reused from
+        frame to frame, so they are reset here: a decoration belongs to no model object."""
         if scene.ngeom >= scene.maxgeom:
             return None
         geom = scene.geoms[scene.ngeom]
         scene.ngeom += 1
+        mujoco.mjv_initGeom(
+            geom, geom_type, np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32)
+        )
+        geom.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
+        geom.objid = -1
+        geom.segid = -1
+        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+        geom.emission = emission
         return geom
 
-    def _add_cylinder(
+    def _add_disc(
         self,
         scene: mujoco.MjvScene,
         centre: np.ndarray,
         radius: float,
-        half_height: float,
-        rgba,
+        rgba: Sequence[float],
         emission: float,
     ) -> None:
-        geom = self._free_geom(scene)
+        """A flat cylinder (8 mm thick) centred at ``centre``, radius in metres."""
+        geom = self._add_decor(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, rgba, emission)
+        if geom is not None:
+            geom.size[:] = (radius, radius, DISC_HALF_THICKNESS)
+            geom.pos[:] = centre
+
+    def _add_segment(
+        self,
+        scene: mujoco.MjvScene,
+        start: np.ndarray,
+        end: np.ndarray,
+        radius: float,
+        rgba: Sequence[float],
+        emission: float,
+    ) -> bool:
+        """A capsule from ``start`` to ``end``; False when the scene is full."""
+        geom = self._add_decor(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, rgba, emission)
         if geom is None:
-            return
-        mujoco.mjv_initGeom(
+            return False
+        mujoco.mjv_connector(
             geom,
-            mujoco.mjtGeom.mjGEOM_CYLINDER,
-            np.array([radius, half_height, 0.0]),  # MJCF convention: radius, half-height
-            np.asarray(centre, dtype=np.float64),
-            np.eye(3).ravel(),
-            np.asarray(rgba, dtype=np.float32),
+            mujoco.mjtGeom.mjGEOM_CAPSULE,
+            radius,
+            np.asarray(start, dtype=np.float64),
+            np.asarray(end, dtype=np.float64),
         )
-        geom.emission = emission
+        return True
 
     def _add_fire_glow(self, scene: mujoco.MjvScene) -> None:
         """Burnt ground under each lit fire."""
         fires = self.env.task.fires
-        centres = fires.lit_centres()
-        radius = float(fires.radius)
-        for x, y in centres:
-            self._add_cylinder(
-                scene, np.array([x, y, 0.005]), radius * 1.2 + SCORCH_PAD, 0.004, SCORCH_RGBA, 0.0
-            )
+        radius = float(fires.radius) * 1.2 + SCORCH_PAD
+        for x, y in fires.lit_centres():
+            self._add_disc(scene, np.array([x, y, 0.005]), radius, SCORCH_RGBA, 0.0)
 
     def _add_drone_markers(self, scene: mujoco.MjvScene) -> None:
         """A team-coloured disc on the floor under each drone and a thin drop line to it."""
         for index, position in enumerate(self.env.physics.drone_positions()):
             colour = TEAM_COLOURS[index % 2]
             ground = np.array([position[0], position[1], 0.01])
-            self._add_cylinder(scene, ground, DRONE_MARKER_RADIUS, 0.004, (*colour, DRONE_MARKER_ALPHA), 0.3)
-            geom = self._free_geom(scene)
-            if geom is None:
-                return
-            mujoco.mjv_initGeom(
-                geom,
-                mujoco.mjtGeom.mjGEOM_CAPSULE,
-                np.zeros(3),
-                np.zeros(3),
-                np.eye(3).ravel(),
-                np.array([*colour, 0.35], dtype=np.float32),
-            )
-            mujoco.mjv_connector(
-                geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.012, ground, position.astype(np.float64)
-            )
+            self._add_disc(scene, ground, DRONE_MARKER_RADIUS, (*colour, DRONE_MARKER_ALPHA), 0.3)
+            self._add_segment(scene, ground, position, DROP_LINE_RADIUS, (*colour, DROP_LINE_ALPHA), 0.0)
 
     def _add_trails(self, scene: mujoco.MjvScene) -> None:
         """Capsules along each drone's recent path, alpha fading with age."""
@@ -397,26 +416,9 @@ class SceneRenderer:
             for age, (start, end) in enumerate(zip(points[:-1], points[1:])):
                 if np.allclose(start, end):
                     continue
-                geom = self._free_geom(scene)
-                if geom is None:
-                    return
                 alpha = TRAIL_ALPHA * (age + 1) / max(segments, 1)
-                mujoco.mjv_initGeom(
-                    geom,
-                    mujoco.mjtGeom.mjGEOM_CAPSULE,
-                    np.zeros(3),
-                    np.zeros(3),
-                    np.eye(3).ravel(),
-                    np.array([*colour, alpha], dtype=np.float32),
-                )
-                mujoco.mjv_connector(
-                    geom,
-                    mujoco.mjtGeom.mjGEOM_CAPSULE,
-                    TRAIL_RADIUS,
-                    start.astype(np.float64),
-                    end.astype(np.float64),
-                )
-                geom.emission = 0.3
+                if not self._add_segment(scene, start, end, TRAIL_RADIUS, (*colour, alpha), 0.3):
+                    return
 
     def close(self) -> None:
         """Free the GL context."""
