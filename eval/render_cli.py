@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=int, required=True, help="scenario 1..6")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", type=Path, help="an SB3 .zip saved by training (APE2-TD3 or TD3)")
-    source.add_argument("--policy", choices=POLICY_NAMES, help="a simple policy instead of a checkpoint")
+    source.add_argument(
+        "--policy", choices=POLICY_NAMES, help="a baseline (uavfire.baselines) instead of a checkpoint"
+    )
     parser.add_argument("--out", type=Path, required=True, help="the MP4 to write")
     parser.add_argument("--steps", type=int, default=300, help="control steps per episode (default 300)")
     parser.add_argument("--episodes", type=int, default=1, help="episodes, one after another (default 1)")
@@ -47,12 +49,12 @@ def run(args: argparse.Namespace) -> int:
     from uavfire.render import GLBackendError, load_checkpoint_policy, make_policy
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
+    if args.out.suffix.lower() != ".mp4":
+        raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
     if args.checkpoint is not None:
         policy = load_checkpoint_policy(args.checkpoint)
     else:
-        policy = make_policy(args.policy, seed=args.seed)
-    if args.out.suffix.lower() != ".mp4":
-        raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
+        policy = make_policy(args.policy, scenario=args.scenario, num_drones=args.num_drones, seed=args.seed)
     started = time.perf_counter()
     try:
         path = _record(args, policy)

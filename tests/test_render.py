@@ -119,21 +119,21 @@ def test_bad_sizes_and_cameras_are_errors(tmp_path, make_env):
 
 
 def test_policies_by_name():
-    actions = render.make_policy("random", seed=0)(np.zeros((3, 58), dtype=np.float32))
-    assert actions.shape == (3, 3) and np.all(np.abs(actions) <= 1.0)
-    with pytest.raises(ValueError, match="not available yet"):
-        render.make_policy("orbit")
+    obs = np.zeros((2, 58), dtype=np.float32)
+    for name in ("random", "lawnmower", "orbit"):
+        actions = np.asarray(render.make_policy(name, scenario=6, seed=0)(obs))
+        assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0), name
     with pytest.raises(ValueError, match="unknown policy"):
-        render.make_policy("spiral")
+        render.make_policy("spiral", scenario=1)
 
 
 def test_cli_render_and_its_errors(tmp_path, capsys):
     out = tmp_path / "cli.mp4"
-    argv = ["render", "--scenario", "1", "--policy", "random", "--out", str(out), "--steps", "3"]
+    argv = ["render", "--scenario", "1", "--policy", "orbit", "--out", str(out), "--steps", "3"]
     assert main([*argv, "--width", "96", "--height", "64"]) == 0
     assert iio.imread(out).shape[1:] == (64, 96, 3)
-    assert main(["render", "--scenario", "1", "--policy", "orbit", "--out", str(out)]) == 2
-    assert "not available yet" in capsys.readouterr().err
+    assert main(["render", "--scenario", "1", "--policy", "orbit", "--out", str(tmp_path / "x.avi")]) == 2
+    assert "must end in .mp4" in capsys.readouterr().err
     missing = tmp_path / "nothing.zip"
     assert main(["render", "--scenario", "1", "--checkpoint", str(missing), "--out", str(out)]) == 2
     assert "does not exist" in capsys.readouterr().err

@@ -57,8 +57,11 @@ TRAIL_STEPS = 40
 """Control steps of path kept per drone (4 s at the default 0.1 s control period)."""
 TRAIL_RADIUS = 0.05  # metres
 TRAIL_ALPHA = 0.85  # alpha of the newest trail segment; the oldest fades to 0
-FIRE_CORE_RGBA = (1.0, 0.22, 0.04, 0.85)  # orange-red; shading keeps the cylinder's shape
+# Lit fires are drawn opaque: MuJoCo orders transparent geoms by their centres, and a 10 m
+# cylinder's centre is often nearer the camera than a drone in front of it.
+FIRE_CORE_RGBA = (1.0, 0.22, 0.04, 1.0)  # orange-red; shading keeps the cylinder's shape
 FIRE_CORE_EMISSION = 0.45
+FIRE_CORE_SPECULAR = 0.0  # no white highlight washing the orange out
 SCORCH_RGBA = (0.3, 0.06, 0.02, 0.6)  # burnt ground under each fire
 SCORCH_PAD = 0.3  # metres: scorch radius = fire radius · 1.2 + this
 DRONE_SHELL_ALPHA = 0.8  # the team-coloured shell, more opaque than the model's so it reads at a distance
@@ -332,7 +335,9 @@ class SceneRenderer:
                 geom.rgba[3] = 0.0
                 continue
             geom.rgba[:] = FIRE_CORE_RGBA
+            geom.transparent = False
             geom.emission = FIRE_CORE_EMISSION
+            geom.specular = FIRE_CORE_SPECULAR
 
     @staticmethod
     def _add_decor(
@@ -434,35 +439,28 @@ class SceneRenderer:
 
 
 # --------------------------------------------------------------------------- policies
-class RandomPolicy:
-    """Uniform random actions in [-1, 1]³ per drone, seeded."""
+def make_policy(
+    name: str,
+    *,
+    scenario: int,
+    num_drones: int = 2,
+    seed: int = 0,
+    env_overrides: dict[str, Any] | None = None,
+) -> Policy:
+    """A baseline policy of ``uavfire.baselines`` by name (random, lawnmower, orbit).
 
-    def __init__(self, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
+    The geometric baselines read the arena, fire radius and speed limits of the
+    scenario from an env built once here."""
+    from uavfire.baselines import BASELINES, make_baseline
+    from uavfire.env import FireTeamEnv
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self._rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
-
-
-POLICIES: dict[str, Callable[[int | None], Policy] | None] = {
-    "random": RandomPolicy,
-    "orbit": None,  # heuristic baselines arrive with the evaluation issue
-    "lawnmower": None,
-}
-
-
-def make_policy(name: str, seed: int | None = None) -> Policy:
-    """A simple policy by name: ``random`` now; ``orbit`` and ``lawnmower`` come later."""
-    if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; allowed: {sorted(POLICIES)}")
-    factory = POLICIES[name]
-    if factory is None:
-        available = sorted(n for n, f in POLICIES.items() if f is not None)
-        raise ValueError(
-            f"policy {name!r} is not available yet (it arrives with the heuristic baselines of the "
-            f"evaluation issue); available now: {available}, or --checkpoint PATH"
-        )
-    return factory(seed)
+    if name not in BASELINES:
+        raise ValueError(f"unknown policy {name!r}; allowed: {list(BASELINES)}")
+    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
+    try:
+        return make_baseline(name, env, seed=seed)
+    finally:
+        env.close()
 
 
 def load_checkpoint_policy(path: str | os.PathLike[str], device: str = "cpu") -> Policy:
@@ -539,6 +537,8 @@ def record_episodes(
         for episode in range(episodes):
             obs, _ = env.reset(seed=seed + episode)
             renderer.reset()
+            if callable(getattr(policy, "reset", None)):
+                policy.reset()  # a stateful policy (a lawnmower's waypoint) starts over
             header = [f"episode {episode + 1}/{episodes}"] if episodes > 1 else []
             writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
             frames += 1
