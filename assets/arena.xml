@@ -9,6 +9,10 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.01" gravity="0 0 -9.81" integrator="implicitfast"/>
 
+  <!-- The arena's own centre and size: compiled from the bodies, they would include the
+       fire pool parked far outside, and directional-light shadows are sized by them. -->
+  <statistic center="10 5 5" extent="12"/>
+
   <visual>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
     <global offwidth="1920" offheight="1080" azimuth="-90" elevation="-35"/>
@@ -31,7 +35,10 @@
   </default>
 
   <worldbody>
-    <light name="sun" pos="10 5 30" dir="0 0 -1" directional="true" diffuse="0.6 0.6 0.55" castshadow="false"/>
+    <!-- The sun: a spotlight high above the centre (a directional light's shadow map shows acne
+         on this floor); cutoff 25 degrees covers the whole arena, exponent 0 lights it evenly.
+         Shadows are off here and switched on per render (the shadows option of uavfire render). -->
+    <light name="sun" pos="10 5 40" dir="0 0 -1" cutoff="25" exponent="0" diffuse="0.6 0.6 0.55" castshadow="false"/>
     <!-- The floor texture is a 20 x 10 checker of 1 m tiles: the exploration grid. -->
     <geom name="floor" type="plane" pos="10 5 0" size="10 5 0.1" material="floor" contype="2" conaffinity="1" condim="1"/>
     <geom name="wall_x0" class="boundary" pos="-0.05 5 5" size="0.05 5 5"/>

@@ -64,6 +64,7 @@ FIRE_CORE_EMISSION = 0.45
 FIRE_CORE_SPECULAR = 0.0  # no white highlight washing the orange out
 SCORCH_RGBA = (0.3, 0.06, 0.02, 0.6)  # burnt ground under each fire
 SCORCH_PAD = 0.3  # metres: scorch radius = fire radius · 1.2 + this
+SHADOWLESS_ALPHA = 0.3  # geoms more transparent than this cast no shadow
 DRONE_SHELL_ALPHA = 0.8  # the team-coloured shell, more opaque than the model's so it reads at a distance
 DRONE_MARKER_ALPHA = 0.45  # ground disc below each drone, in its team colour
 DRONE_MARKER_RADIUS = 0.3  # metres
@@ -318,7 +319,8 @@ class SceneRenderer:
         return lines
 
     def _style_geoms(self, scene: mujoco.MjvScene) -> None:
-        """Lit fires orange-red and glowing, parked ones invisible; drone shells more opaque."""
+        """Lit fires orange-red and glowing, parked ones invisible; drone shells more opaque;
+        see-through geoms cast no shadow."""
         geom_type = int(mujoco.mjtObj.mjOBJ_GEOM)
         is_fire = self._is_fire
         is_shell = self._is_shell
@@ -326,6 +328,8 @@ class SceneRenderer:
             geom = scene.geoms[index]
             if geom.objtype != geom_type:
                 continue
+            if geom.rgba[3] < SHADOWLESS_ALPHA:
+                geom.castshadow = False  # the see-through walls and the invisible ceiling
             if is_shell[geom.objid]:
                 geom.rgba[3] = DRONE_SHELL_ALPHA
                 continue
