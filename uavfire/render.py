@@ -20,6 +20,7 @@ the missing system package, or the ``MUJOCO_GL`` value that works instead.
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import subprocess
@@ -56,6 +57,7 @@ CAMERA_ALIASES = {"chase": "drone_0/chase"}
 TRAIL_STEPS = 40
 """Control steps of path kept per drone (4 s at the default 0.1 s control period)."""
 TRAIL_RADIUS = 0.05  # metres
+MIN_SEGMENT_LENGTH = 1e-4  # metres: shorter trail segments (a hovering drone) are not drawn
 TRAIL_ALPHA = 0.85  # alpha of the newest trail segment; the oldest fades to 0
 # Lit fires are drawn opaque: MuJoCo orders transparent geoms by their centres, and a 10 m
 # cylinder's centre is often nearer the camera than a drone in front of it.
@@ -180,6 +182,7 @@ def ensure_gl_backend() -> str:
 
 
 # --------------------------------------------------------------------------- overlay
+@functools.lru_cache(maxsize=8)
 def _font(size_px: int) -> Any:
     from PIL import ImageFont
 
@@ -419,14 +422,15 @@ class SceneRenderer:
     def _add_trails(self, scene: mujoco.MjvScene) -> None:
         """Capsules along each drone's recent path, alpha fading with age."""
         for index, trail in enumerate(self._trails):
-            points = list(trail)
+            if len(trail) < 2:
+                continue
+            points = np.asarray(trail)
+            moved = np.linalg.norm(np.diff(points, axis=0), axis=1) > MIN_SEGMENT_LENGTH
+            alphas = TRAIL_ALPHA * np.arange(1, len(points)) / (len(points) - 1)
             colour = TEAM_COLOURS[index % 2]
-            segments = len(points) - 1
-            for age, (start, end) in enumerate(zip(points[:-1], points[1:])):
-                if np.allclose(start, end):
-                    continue
-                alpha = TRAIL_ALPHA * (age + 1) / max(segments, 1)
-                if not self._add_segment(scene, start, end, TRAIL_RADIUS, (*colour, alpha), 0.3):
+            for age in np.flatnonzero(moved):
+                rgba = (*colour, float(alphas[age]))
+                if not self._add_segment(scene, points[age], points[age + 1], TRAIL_RADIUS, rgba, 0.3):
                     return
 
     def close(self) -> None:
