@@ -45,8 +45,10 @@ class TrainConfig:
     """Torch device: auto, cpu or cuda."""
     torch_threads: int = 1
     """Intra-op threads: batches are small, so one thread is as fast and shares the CPU."""
-    net_arch: tuple[int, ...] = (128, 128)
-    """Hidden layers of the actor and of each critic (chosen by ``uavfire bench``)."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the actor and of each critic.  Measured (``uavfire bench``, 1 thread,
+    batch 256): 64×64 ≈ 180 updates/s, 128×128 ≈ 115, 256×256 ≈ 45; 64×64 is what fits the
+    30-minute budget of a 1000-episode run on 2 cores."""
     batch_size: int = 256
     """Minibatch of each gradient step."""
     learning_rate: float = 1e-3
@@ -60,7 +62,8 @@ class TrainConfig:
     train_freq: int = 1
     """Vector-env steps between updates."""
     gradient_steps: int = 1
-    """Gradient steps per update: with 2 rows per step, 0.5 updates per transition."""
+    """Gradient steps per update: one per team step, i.e. 0.5 per drone transition with
+    2 drones (updates dominate the run time: ~5 ms each against ~1.5 ms per env step)."""
     policy_delay: int = 2
     """TD3's delayed actor: one actor update per this many critic updates."""
     target_policy_noise: float = 0.2

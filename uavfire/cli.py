@@ -17,8 +17,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("eval.bench", "measure physics, env and learner speed"),
     "train": ("train.run", "train APE2-TD3 (or plain TD3) on a scenario into a run folder"),
     "figures": ("train.figures_cli", "draw figures: 'run DIR' for a training run"),
-    "train": ("train.run", "train APE2-TD3 (or plain TD3) on a scenario into a run folder"),
-    "figures": ("train.figures_cli", "draw figures: 'run DIR' for a training run"),
     "render": ("eval.render_cli", "render a policy's episodes to an MP4, off-screen"),
 }
 

@@ -295,8 +295,11 @@ class APE2TD3(TD3):
                 self.reward_predictor,
                 previous,
             ).astype(np.float32)
-            # Action space is Box(-1, 1): the scaled (buffer) action is the executed one.
-            action = self.policy.unscale_action(buffer_action)
+            space = self.action_space
+            if np.all(space.low == -1.0) and np.all(space.high == 1.0):
+                action = buffer_action  # executed exactly as stored (no unscale round-off)
+            else:
+                action = self.policy.unscale_action(buffer_action)
         self._previous(n_envs)[:] = buffer_action
         return action, buffer_action
 

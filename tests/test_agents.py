@@ -1,0 +1,249 @@
+"""The VecEnv adapter and APE2-TD3's action selection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import TD3
+from stable_baselines3.common.vec_env import VecCheckNan
+
+import uavfire.agents.ape2 as ape2_module
+from uavfire import observation as obs_layout
+from uavfire.agents import APE2TD3, FireTeamVecEnv, candidate_predictor
+from uavfire.agents.ape2 import APE2Settings, heuristic_candidates
+from uavfire.env import FireTeamEnv
+
+TINY = {"net_arch": [16, 16]}
+
+
+def make_vec(num_sims: int = 2, **overrides) -> FireTeamVecEnv:
+    return FireTeamVecEnv(6, num_sims=num_sims, seed=3, **{"max_steps": 12, **overrides})
+
+
+# ----------------------------------------------------------------------------- VecEnv
+def test_vec_env_rows_spaces_and_autoreset():
+    env = make_vec(num_sims=2, crash_probability=0.0)
+    assert env.num_envs == 4
+    obs = env.reset()
+    assert obs.shape == (4, 58) and obs.dtype == np.float32
+    assert all(env.observation_space.contains(row) for row in obs)
+    hover = np.zeros((4, 3), dtype=np.float32)
+    for step in range(1, 13):
+        obs, rewards, dones, infos = env.step(hover)
+        assert rewards.shape == (4,) and dones.shape == (4,) and len(infos) == 4
+        if step < 12:
+            assert not dones.any()
+    # Hovering reaches the 12-step limit: every row is done, truncated, with its last observation.
+    assert dones.all()
+    for info in infos:
+        assert info["TimeLimit.truncated"] is True
+        assert env.observation_space.contains(info["terminal_observation"])
+    assert env.episodes_completed == 2 and env.episodes_started == 4
+    summaries = env.pop_episode_summaries()
+    assert [s.length for s in summaries] == [12, 12]
+    assert all(s.truncated and s.crash is None for s in summaries)
+    assert summaries[0].positions.shape == (13, 2, 3)
+    assert env.pop_episode_summaries() == []
+    # After auto-reset the new observation is a spawn, not the terminal one.
+    assert not np.allclose(obs[0], infos[0]["terminal_observation"])
+
+
+def test_vec_env_crash_ends_all_drones_of_that_sim_only():
+    env = make_vec(num_sims=2, max_steps=200, crash_probability=0.0)
+    env.reset()
+    actions = np.zeros((4, 3), dtype=np.float32)
+    actions[0] = (-1.0, 0.0, 0.0)  # sim 0, drone 0 flies into the x = 0 wall
+    for _ in range(60):
+        _, _, dones, infos = env.step(actions)
+        if dones.any():
+            break
+    assert dones.tolist() == [True, True, False, False]
+    assert infos[0]["TimeLimit.truncated"] is False and infos[1]["TimeLimit.truncated"] is False
+    (summary,) = env.pop_episode_summaries()
+    assert summary.sim == 0 and summary.crash == "boundary" and summary.terminated and not summary.success
+
+
+def test_vec_env_curriculum_follows_completed_episodes():
+    env = make_vec(num_sims=1, max_steps=2, curriculum=lambda done: min(5, 1 + done // 2))
+    env.reset()
+    levels = []
+    for _ in range(10):
+        env.step(np.zeros((2, 3), dtype=np.float32))
+        levels += [s.curriculum_level for s in env.pop_episode_summaries()]
+    assert levels == [1, 1, 2, 2, 3]
+
+
+def test_vec_env_passes_nan_check_and_stock_td3_learns():
+    env = VecCheckNan(make_vec(num_sims=2), raise_exception=True, check_inf=True)
+    model = TD3("MlpPolicy", env, learning_starts=40, batch_size=32, policy_kwargs=TINY, seed=0)
+    model.learn(200)
+    assert model.num_timesteps >= 200
+    assert model.replay_buffer.pos > 0
+    # Crashes are stored as terminal, time limits as timeouts (SB3 then bootstraps).
+    filled = model.replay_buffer.pos
+    assert model.replay_buffer.dones[:filled].any()
+
+
+def test_vec_env_state_dict_rewinds_to_completed_episodes():
+    env = make_vec(num_sims=1, max_steps=3, crash_probability=0.0)
+    env.reset()
+    for _ in range(3):
+        restart, _, dones, _ = env.step(np.zeros((2, 3), dtype=np.float32))
+    assert dones.all()  # episode 0 is over; ``restart`` is episode 1's first observation
+    other = make_vec(num_sims=1, max_steps=3, crash_probability=0.0)
+    other.load_state_dict(env.state_dict())
+    assert other.episodes_completed == 1
+    np.testing.assert_array_equal(other.reset(), restart)  # episode 1 again, same seed
+
+
+# ----------------------------------------------------------------------------- APE2
+class PreferenceCritic(th.nn.Module):
+    """Twin critics that both prefer actions near ``target``: Q = −‖a − target‖²."""
+
+    def __init__(self, target) -> None:
+        super().__init__()
+        self.target = th.as_tensor(target, dtype=th.float32)
+
+    def forward(self, obs, actions):
+        q = -((actions - self.target) ** 2).sum(dim=1, keepdim=True)
+        return q, q + 0.0
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.train(mode)
+
+
+class Recorder:
+    """Wraps ``build_candidates`` to keep the candidates of each call."""
+
+    def __init__(self) -> None:
+        self.calls: list[np.ndarray] = []
+        self.original = ape2_module.build_candidates
+
+    def __call__(self, *args, **kwargs):
+        candidates, valid = self.original(*args, **kwargs)
+        self.calls.append(candidates.copy())
+        return candidates, valid
+
+
+def make_model(env, **kwargs) -> APE2TD3:
+    defaults = {"learning_starts": 0, "batch_size": 16, "policy_kwargs": TINY, "seed": 0}
+    return APE2TD3("MlpPolicy", env, **{**defaults, **kwargs})
+
+
+def test_ape2_executes_the_argmax_of_a_known_critic(monkeypatch):
+    env = make_vec(num_sims=1)
+    zero_reward = lambda obs, candidates: np.zeros(candidates.shape[:2])  # noqa: E731
+    model = make_model(env, reward_predictor=zero_reward, ape2=APE2Settings(energy_coef=0.0))
+    target = np.array([0.3, -0.5, 0.1], dtype=np.float32)
+    model.critic = PreferenceCritic(target)
+    recorder = Recorder()
+    monkeypatch.setattr(ape2_module, "build_candidates", recorder)
+    model._last_obs = env.reset()
+    model.num_timesteps = 10
+    action, buffer_action = model._sample_action(0, None, env.num_envs)
+    (candidates,) = recorder.calls
+    assert candidates.shape == (2, APE2Settings().num_candidates - 4, 3)  # no fire known yet: no heuristics
+    best = candidates[np.arange(2), np.argmin(((candidates - target) ** 2).sum(axis=2), axis=1)]
+    np.testing.assert_allclose(action, best, atol=1e-6)
+    np.testing.assert_array_equal(action, buffer_action)
+    # With the noise, some candidate beats the actor's own action.
+    assert not np.allclose(best, candidates[:, 0])
+
+
+def test_ape2_adds_the_immediate_reward_and_energy_terms(monkeypatch):
+    env = make_vec(num_sims=1)
+    target = np.array([0.9, 0.0, 0.0])
+    prefer_target = lambda obs, cand: -10.0 * ((cand - target) ** 2).sum(axis=2)  # noqa: E731
+    model = make_model(env, reward_predictor=prefer_target, ape2=APE2Settings(energy_coef=0.0))
+    model.critic = PreferenceCritic([-0.9, 0.0, 0.0])  # the critic pulls the other way, 10× weaker
+    recorder = Recorder()
+    monkeypatch.setattr(ape2_module, "build_candidates", recorder)
+    model._last_obs = env.reset()
+    model.num_timesteps = 10
+    action, _ = model._sample_action(0, None, env.num_envs)
+    (candidates,) = recorder.calls
+    scores = prefer_target(None, candidates) - ((candidates - np.array([-0.9, 0, 0])) ** 2).sum(axis=2)
+    np.testing.assert_allclose(action, candidates[np.arange(2), np.argmax(scores, axis=1)], atol=1e-6)
+    # A large energy weight pins the choice to the candidate nearest the previous action.
+    model.ape2 = APE2Settings(energy_coef=1e6)
+    model._previous_actions = np.array([[0.2, 0.2, 0.2]] * 2, dtype=np.float32)
+    recorder.calls.clear()
+    action, _ = model._sample_action(0, None, env.num_envs)
+    (candidates,) = recorder.calls
+    nearest = np.argmin(((candidates - 0.2) ** 2).sum(axis=2), axis=1)
+    np.testing.assert_allclose(action, candidates[np.arange(2), nearest], atol=1e-6)
+
+
+def test_ape2_replay_buffer_stores_the_executed_actions():
+    env = make_vec(num_sims=1, max_steps=30)
+    model = make_model(env, gradient_steps=0)  # no update: the critic keeps its preference
+    model.critic = PreferenceCritic([0.5, 0.5, 0.0])
+    executed: list[np.ndarray] = []
+    original = env.step_async
+
+    def record(actions):
+        executed.append(np.array(actions, copy=True))
+        original(actions)
+
+    env.step_async = record
+    model.learn(40)
+    stored = model.replay_buffer.actions[: model.replay_buffer.pos]
+    np.testing.assert_allclose(stored, np.stack(executed), atol=1e-6)
+    # Not the actor's output: the critic's favourite neighbourhood was chosen.
+    assert np.mean(np.linalg.norm(stored - np.array([0.5, 0.5, 0.0]), axis=2)) < 0.9
+
+
+def test_warmup_is_uniform_random_and_gaussian_mode_is_stock_td3():
+    env = make_vec(num_sims=1)
+    model = make_model(env, learning_starts=1000)
+    model._last_obs = env.reset()
+    actions = np.concatenate([model._sample_action(1000, None, 2)[0] for _ in range(200)])
+    assert actions.min() < -0.9 and actions.max() > 0.9 and abs(actions.mean()) < 0.1
+    with pytest.raises(ValueError, match="exploration"):
+        make_model(env, exploration="softmax")
+
+
+def test_heuristics_toward_when_far_away_when_inside_margin_around_between():
+    env = FireTeamEnv(6, seed=0)
+    geometry = env.reward_predictor
+    arena = env.physics.arena_size
+    fire = np.array([10.0, 5.0, 5.0])
+    obs = np.zeros((3, 58), dtype=np.float32)
+    centre_gap = geometry.fire_radius + geometry.box_half_extent
+    xs = (2.0, 10.0 - centre_gap - 0.2, 10.0 - centre_gap - (geometry.safety_margin + 1.0) / 2)
+    for row, x in enumerate(xs):
+        obs[row, obs_layout.OWN_POSITION] = np.array([x, 5.0, 3.0]) / arena
+        obs[row, obs_layout.NEAREST_FIRE] = fire / arena
+    candidates, known = heuristic_candidates(obs, geometry)
+    assert known.all()
+    assert candidates[0, 0, 0] == pytest.approx(1.0)  # far: toward +x at full speed
+    assert candidates[1, 0, 0] == pytest.approx(-1.0)  # inside the margin: away
+    assert abs(candidates[2, 0, 0]) < 1e-9 and abs(candidates[2, 0, 1]) == pytest.approx(1.0)  # around
+    assert np.all(candidates[..., 2] == 0.0)
+    obs[:, obs_layout.NEAREST_FIRE] = 0.0
+    assert not heuristic_candidates(obs, geometry)[1].any()
+
+
+def test_policy_predict_with_ape2_selection_uses_the_critic():
+    env = make_vec(num_sims=1)
+    model = make_model(env)
+    model.policy.critic = PreferenceCritic([-0.7, 0.7, 0.0])
+    predictor = FireTeamEnv(6, seed=0).reward_predictor
+    model.policy.reward_predictor = candidate_predictor(lambda o, a: np.zeros(len(o)))
+    model.policy.reward_predictor.geometry = predictor
+    obs = env.reset()
+    model.policy.selection = "actor"
+    actor_action, _ = model.predict(obs, deterministic=True)
+    model.policy.selection = "ape2"
+    chosen, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(chosen, actor_action, atol=1e-6)  # no fire known: only the actor's
+    stochastic, _ = model.predict(obs, deterministic=False)
+    target = np.array([-0.7, 0.7, 0.0])
+    assert (
+        np.linalg.norm(stochastic - target, axis=1).sum()
+        <= np.linalg.norm(actor_action - target, axis=1).sum()
+    )
+    model.policy.selection = "bogus"
+    with pytest.raises(ValueError, match="selection"):
+        model.predict(obs)
