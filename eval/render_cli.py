@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix.lower() != ".mp4":
         raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
     if args.checkpoint is not None:
-        policy = load_checkpoint_policy(args.checkpoint)
+        policy = load_checkpoint_policy(args.checkpoint, scenario=args.scenario, num_drones=args.num_drones)
     else:
         policy = make_policy(args.policy, scenario=args.scenario, num_drones=args.num_drones, seed=args.seed)
     started = time.perf_counter()

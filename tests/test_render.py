@@ -198,3 +198,31 @@ def test_missing_osmesa_in_a_real_process_names_libosmesa6():
     assert result.returncode != 0
     assert "GLBackendError" in result.stderr and "libosmesa6" in result.stderr, result.stderr[-2000:]
     assert "apt-get install libosmesa6" in result.stderr
+
+
+def test_checkpoint_renders(tmp_path):
+    gym = pytest.importorskip("gymnasium")
+    sb3 = pytest.importorskip("stable_baselines3")
+
+    class Rows(gym.Env):
+        """One drone's spaces: what the VecEnv adapter gives SB3."""
+
+        observation_space = gym.spaces.Box(0.0, 1.0, (58,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(58, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(58, np.float32), 0.0, False, False, {}
+
+    model = sb3.TD3("MlpPolicy", Rows(), policy_kwargs={"net_arch": [8]}, buffer_size=10, device="cpu")
+    model.save(tmp_path / "model")
+    policy = render.load_checkpoint_policy(tmp_path / "model", scenario=1)  # the .zip found
+    actions = policy(np.zeros((2, 58), np.float32))
+    assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
+    path = render.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, width=64, height=48)
+    assert iio.imread(path).shape == (3, 48, 64, 3)
+    with pytest.raises(ValueError, match="cannot load"):
+        (tmp_path / "broken.zip").write_bytes(b"not a zip")
+        render.load_checkpoint_policy(tmp_path / "broken.zip")
