@@ -47,11 +47,12 @@
     <geom name="wall_y1" class="boundary" pos="10 10.05 5" size="10 0.05 5"/>
     <geom name="ceiling" class="boundary" pos="10 5 10.05" size="10 5 0.05" rgba="0 0 0 0"/>
 
-    <!-- overview: from above the (0, 0) corner side, aimed at (10, 4.5, 0.8), so a fire wall
-         along y shows as a wall and the whole floor stays in frame at 4:3.
+    <!-- overview: from above the (20, 0) corner side, aimed at (10, 4.5, 0.8), so a fire wall
+         along y shows as a wall, the whole floor stays in frame at 4:3, and the right starter
+         of scenario 3 (behind the fire line) shows between two fires.
          top: straight down from 80 m with a narrow field (16 m tall, 21.3 m wide at 4:3 on the
          floor), so the 10 m fires look nearly like discs. -->
-    <camera name="overview" pos="3.5 -10.5 16.5" xyaxes="0.918 -0.398 0 0.275 0.636 0.721" fovy="45"/>
+    <camera name="overview" pos="16.5 -10.5 16.5" xyaxes="0.918 0.398 0 -0.275 0.636 0.721" fovy="45"/>
     <camera name="top" pos="10 5 80" xyaxes="1 0 0 0 1 0" fovy="11.42"/>
   </worldbody>
 </mujoco>

@@ -226,3 +226,24 @@ def test_checkpoint_renders(tmp_path):
     with pytest.raises(ValueError, match="cannot load"):
         (tmp_path / "broken.zip").write_bytes(b"not a zip")
         render.load_checkpoint_policy(tmp_path / "broken.zip")
+
+
+def test_figures_scenarios_command(tmp_path):
+    from uavfire.cli import COMMANDS
+
+    if "figures" not in COMMANDS:
+        pytest.skip("the figures dispatcher is not registered")
+    argv = [
+        "figures",
+        "scenarios",
+        "--out",
+        str(tmp_path),
+        "--scenarios",
+        "3",
+        "--width",
+        "80",
+        "--height",
+        "60",
+    ]
+    assert main(argv) == 0
+    assert (tmp_path / "scenario_3.png").is_file() and (tmp_path / "scenarios.png").is_file()
