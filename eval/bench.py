@@ -1,5 +1,6 @@
-"""``uavfire bench``: physics time per step and env steps/s (more sections join as the
-agent lands).  Timings on a shared machine vary: compare within one run."""
+"""``uavfire bench``: physics time per step and env steps/s; learner updates/s of
+APE2-TD3 against stock SB3 TD3 on the same network and env.  Timings on a shared machine
+vary: compare within one run."""
 
 from __future__ import annotations
 
@@ -16,6 +17,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-drones", type=int, default=2)
     parser.add_argument("--steps", type=int, default=3000, help="env steps to time")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--updates", type=int, default=300, help="learner gradient steps to time (0 skips the learner)"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads for the learner section")
 
 
 def bench_env(scenario: int, num_drones: int, steps: int) -> dict[str, float]:
@@ -54,8 +59,56 @@ def bench_env(scenario: int, num_drones: int, steps: int) -> dict[str, float]:
     }
 
 
+def bench_learner(scenario: int, num_drones: int, updates: int, threads: int) -> dict[str, float]:
+    """Learner speed of APE2-TD3 against stock SB3 TD3, same network, env and batch.
+
+    ``*_updates_per_s``: ``train()`` gradient steps per second (critic + delayed actor).
+    ``*_learn_steps_per_s``: team steps per second of ``learn()`` with one gradient step per
+    team step — env, action selection (APE2 candidates, or Gaussian noise) and update."""
+    import torch as th
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from train.config import TrainConfig
+    from uavfire.agents import APE2TD3, FireTeamVecEnv
+
+    th.set_num_threads(threads)
+    config = TrainConfig()
+    results: dict[str, float] = {"net": float(config.net_arch[0]), "batch_size": float(config.batch_size)}
+    warmup = 4 * config.batch_size
+    for name, cls, extra in (
+        ("stock_td3", TD3, {"action_noise": NormalActionNoise(np.zeros(3), np.full(3, 0.1))}),
+        ("ape2_td3", APE2TD3, {}),
+    ):
+        env = FireTeamVecEnv(scenario, num_drones=num_drones, seed=0, max_steps=config.max_steps)
+        model = cls(
+            "MlpPolicy",
+            env,
+            learning_starts=warmup,
+            batch_size=config.batch_size,
+            gamma=config.gamma,
+            policy_kwargs={"net_arch": list(config.net_arch)},
+            train_freq=(1, "step"),
+            gradient_steps=1,
+            seed=0,
+            **extra,
+        )
+        model.learn(warmup + env.num_envs)
+        started = time.perf_counter()
+        model.train(updates, config.batch_size)
+        results[f"{name}_updates_per_s"] = updates / (time.perf_counter() - started)
+        before = model.num_timesteps
+        started = time.perf_counter()
+        model.learn(updates * env.num_envs, reset_num_timesteps=False)
+        team_steps = (model.num_timesteps - before) / env.num_envs
+        results[f"{name}_learn_steps_per_s"] = team_steps / (time.perf_counter() - started)
+    return results
+
+
 def run(args: argparse.Namespace) -> int:
     results = {"env": bench_env(args.scenario, args.num_drones, args.steps)}
+    if args.updates > 0:
+        results["learner"] = bench_learner(args.scenario, args.num_drones, args.updates, args.threads)
     if args.json:
         print(json.dumps(results, indent=2))
     else:

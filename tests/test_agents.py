@@ -204,22 +204,28 @@ def test_warmup_is_uniform_random_and_gaussian_mode_is_stock_td3():
         make_model(env, exploration="softmax")
 
 
-def test_heuristics_toward_when_far_away_when_inside_margin_around_between():
+def test_heuristics_toward_when_far_away_when_near_retreat_inside_margin():
     env = FireTeamEnv(6, seed=0)
     geometry = env.reward_predictor
     arena = env.physics.arena_size
     fire = np.array([10.0, 5.0, 5.0])
-    obs = np.zeros((3, 58), dtype=np.float32)
+    obs = np.zeros((4, 58), dtype=np.float32)
     centre_gap = geometry.fire_radius + geometry.box_half_extent
-    xs = (2.0, 10.0 - centre_gap - 0.2, 10.0 - centre_gap - (geometry.safety_margin + 1.0) / 2)
-    for row, x in enumerate(xs):
-        obs[row, obs_layout.OWN_POSITION] = np.array([x, 5.0, 3.0]) / arena
+    optimal = geometry.config.optimal_distance
+    surface = (5.0, optimal, (optimal + geometry.safety_margin) / 2 + 0.0, geometry.safety_margin / 2)
+    for row, distance in enumerate(surface):
+        obs[row, obs_layout.OWN_POSITION] = np.array([10.0 - centre_gap - distance, 5.0, 3.0]) / arena
         obs[row, obs_layout.NEAREST_FIRE] = fire / arena
     candidates, known = heuristic_candidates(obs, geometry)
-    assert known.all()
-    assert candidates[0, 0, 0] == pytest.approx(1.0)  # far: toward +x at full speed
-    assert candidates[1, 0, 0] == pytest.approx(-1.0)  # inside the margin: away
-    assert abs(candidates[2, 0, 0]) < 1e-9 and abs(candidates[2, 0, 1]) == pytest.approx(1.0)  # around
+    assert candidates.shape == (4, 4, 3) and known.all()
+    assert np.all(candidates[0, :, 0] > 0.0)  # far: every candidate closes in (+x)
+    assert np.all(np.abs(candidates[1, :, 0]) < 1e-6)  # at d*: no radial command
+    assert np.abs(candidates[1, 1, 1]) == pytest.approx(0.3)  # ... only the patrol component
+    assert candidates[2, 0, 0] < 0.0  # nearer than d*: backs off
+    assert np.all(candidates[3, :, 0] < 0.0)  # inside the safety margin: retreats
+    # The approach is gentle: closing 10 % of a 4 m gap per step is a 0.4 command, not 1.
+    assert candidates[0, 0, 0] == pytest.approx(0.1 * (5.0 - optimal) / geometry.max_step[0], rel=1e-3)
+    assert np.all(np.linalg.norm(candidates[..., :2], axis=2) <= 1.0 + 1e-9)
     assert np.all(candidates[..., 2] == 0.0)
     obs[:, obs_layout.NEAREST_FIRE] = 0.0
     assert not heuristic_candidates(obs, geometry)[1].any()

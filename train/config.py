@@ -64,6 +64,10 @@ class TrainConfig:
     gradient_steps: int = 1
     """Gradient steps per update: one per team step, i.e. 0.5 per drone transition with
     2 drones (updates dominate the run time: ~5 ms each against ~1.5 ms per env step)."""
+    min_updates_per_episode: int = 0
+    """After warm-up, gradient steps owed at each episode's end so that every episode gets
+    at least this many (crashes make early episodes ~15 steps: a fixed per-step ratio would
+    leave the critic almost untrained)."""
     policy_delay: int = 2
     """TD3's delayed actor: one actor update per this many critic updates."""
     target_policy_noise: float = 0.2
@@ -95,8 +99,8 @@ class TrainConfig:
         bad = [name for name in positive if int(getattr(self, name)) < 1]
         if bad:
             raise ValueError(f"config field(s) {bad} must be >= 1")
-        if self.learning_starts < 0 or self.gradient_steps < 0:
-            raise ValueError("learning_starts and gradient_steps must be >= 0")
+        if self.learning_starts < 0 or self.gradient_steps < 0 or self.min_updates_per_episode < 0:
+            raise ValueError("learning_starts, gradient_steps and min_updates_per_episode must be >= 0")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
         if not self.net_arch:

@@ -320,6 +320,7 @@ class Trainer:
                 super().__init__()
                 self.stop = False
                 self.last_checkpoint = start_episode
+                self.updates_mark = model._n_updates
 
             def _on_step(self) -> bool:
                 if self.stop:
@@ -327,6 +328,7 @@ class Trainer:
                 finished = env.pop_episode_summaries()
                 if not finished:
                     return True
+                self._top_up_updates(len(finished))
                 losses = model.pop_losses()
                 base = env.episodes_completed - len(finished)
                 for offset, summary in enumerate(finished):
@@ -351,6 +353,17 @@ class Trainer:
                     )
                 metrics.flush()
                 return True
+
+            def _top_up_updates(self, episodes: int) -> None:
+                """Run the gradient steps these episodes are still owed (``min_updates_per_episode``)."""
+                if model.num_timesteps <= model.learning_starts or c.min_updates_per_episode == 0:
+                    self.updates_mark = model._n_updates
+                    return
+                owed = episodes * c.min_updates_per_episode - (model._n_updates - self.updates_mark)
+                if owed > 0:
+                    model.train(gradient_steps=owed, batch_size=model.batch_size)
+                    model.policy.set_training_mode(False)
+                self.updates_mark = model._n_updates
 
             def _on_rollout_end(self) -> None:
                 done = min(env.episodes_completed, c.episodes)

@@ -3,7 +3,8 @@
 Paper, "Policy and Candidate Selection": per drone row the actor proposes an action;
 candidates are that action, copies with Gaussian noise at several fixed (never
 annealed) levels, and fire-directed heuristic actions (toward the nearest known fire
-when far, around it in the monitoring band, away from it inside the safety margin).
+when farther than the optimal distance, away from it when nearer or inside the safety
+margin, with a patrol component around it).
 Each candidate's score is
 
     predicted immediate reward + mean over the critics of Q(s, a) − energy_coef · ‖a − a_prev‖²
@@ -41,11 +42,15 @@ from uavfire import observation as obs_layout
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 SELECTIONS = ("actor", "ape2")
 
-# Heuristic candidates, per regime: (angle from the unit vector toward the fire, radians;
-# speed as a fraction of full command).  Four per regime keeps the candidate array square.
-_TOWARD = ((0.0, 1.0), (0.0, 0.5), (np.pi / 4, 1.0), (-np.pi / 4, 1.0))
-_AROUND = ((np.pi / 2, 1.0), (-np.pi / 2, 1.0), (np.pi / 2, 0.8), (-np.pi / 2, 0.8))
-_AWAY = ((np.pi, 1.0), (np.pi, 0.5), (3 * np.pi / 4, 1.0), (-3 * np.pi / 4, 1.0))
+# Heuristic candidates: a proportional approach to the optimal distance d* plus a patrol
+# (tangential) component.  The drone tracks its velocity setpoint with a ~0.5 s lag and
+# brakes at under 7 m/s², so a full-speed dash at the fire overshoots by metres: the
+# radial command closes only a fraction of the gap per step (measured in
+# scenarios 5 and 6: closing 5–15 % per step settles at d* without a crash, 50 % hits the
+# fire).  Each entry: (fraction of the gap closed per step, tangential command).
+HEURISTIC_APPROACH = ((0.10, 0.0), (0.15, 0.3), (0.15, -0.3), (0.05, 0.0))
+RETREAT_COMMAND = 0.5
+"""Radial command away from the fire inside the safety margin (normalised units)."""
 NUM_HEURISTICS = 4
 
 
@@ -82,32 +87,31 @@ def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray
 def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
     """Fire-directed candidates (B, 4, 3) and their validity (B,) (False: no fire known).
 
-    ``geometry`` carries ``arena_size`` (3,), ``fire_radius``, ``box_half_extent`` (m),
-    ``safety_margin`` (m) and ``config.optimal_distance`` (m), e.g. an
-    ``ImmediateRewardPredictor``.  Far from the fire (beyond d*): toward it; inside the
-    safety margin: away from it; in between: around it (lateral patrol).  Altitude is held.
+    ``geometry`` carries ``arena_size`` (3,), ``max_step`` (3,) (m per step at full
+    command), ``fire_radius``, ``box_half_extent``, ``safety_margin`` (m) and
+    ``config.optimal_distance`` (m): an ``ImmediateRewardPredictor``.  Radially each
+    candidate closes a fraction of the gap to d* per step — toward the fire when farther,
+    away when nearer — and retreats at ``RETREAT_COMMAND`` inside the safety margin;
+    tangentially it patrols around the fire.  Altitude is held.
     """
     observations = np.asarray(observations, dtype=np.float64)
     arena = np.asarray(geometry.arena_size, dtype=np.float64)
+    step_length = float(np.asarray(geometry.max_step, dtype=np.float64)[0])
     position = observations[:, obs_layout.OWN_POSITION][:, :2] * arena[:2]
     fire = observations[:, obs_layout.NEAREST_FIRE][:, :2] * arena[:2]
     known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
     offset = fire - position
     centre_distance = np.linalg.norm(offset, axis=1)
     toward = offset / np.maximum(centre_distance, 1e-9)[:, None]
-    surface_distance = centre_distance - geometry.fire_radius - geometry.box_half_extent
-    far = surface_distance > geometry.config.optimal_distance
-    close = surface_distance < geometry.safety_margin
-    table = np.where(
-        far[:, None, None],
-        np.array(_TOWARD)[None],
-        np.where(close[:, None, None], np.array(_AWAY)[None], np.array(_AROUND)[None]),
-    )  # (B, 4, 2)
-    angle, speed = table[..., 0], table[..., 1]
-    cos, sin = np.cos(angle), np.sin(angle)
-    x = (cos * toward[:, None, 0] - sin * toward[:, None, 1]) * speed
-    y = (sin * toward[:, None, 0] + cos * toward[:, None, 1]) * speed
-    candidates = np.stack([x, y, np.zeros_like(x)], axis=2)
+    around = np.stack([-toward[:, 1], toward[:, 0]], axis=1)
+    gap = centre_distance - geometry.fire_radius - geometry.box_half_extent - geometry.config.optimal_distance
+    inside = (centre_distance - geometry.fire_radius - geometry.box_half_extent) < geometry.safety_margin
+    table = np.asarray(HEURISTIC_APPROACH)
+    radial = np.clip(table[None, :, 0] * gap[:, None] / step_length, -1.0, 1.0)  # (B, 4)
+    radial = np.where(inside[:, None], -RETREAT_COMMAND, radial)
+    planar = radial[..., None] * toward[:, None, :] + table[None, :, 1, None] * around[:, None, :]
+    planar /= np.maximum(np.linalg.norm(planar, axis=2, keepdims=True), 1.0)
+    candidates = np.concatenate([planar, np.zeros(planar.shape[:2] + (1,))], axis=2)
     return candidates, known
 
 
