@@ -56,7 +56,7 @@ CAMERA_ALIASES = {"chase": "drone_0/chase"}
 """Short camera names of the CLI → camera names in the model."""
 TRAIL_STEPS = 40
 """Control steps of path kept per drone (4 s at the default 0.1 s control period)."""
-TRAIL_RADIUS = 0.05  # metres
+TRAIL_WIDTH = 3.0 / 480  # line width as a fraction of the frame height (3 px at 480)
 MIN_SEGMENT_LENGTH = 1e-4  # metres: shorter trail segments (a hovering drone) are not drawn
 TRAIL_ALPHA = 0.85  # alpha of the newest trail segment; the oldest fades to 0
 # Lit fires are drawn opaque: MuJoCo orders transparent geoms by their centres, and a 10 m
@@ -64,14 +64,14 @@ TRAIL_ALPHA = 0.85  # alpha of the newest trail segment; the oldest fades to 0
 FIRE_CORE_RGBA = (1.0, 0.22, 0.04, 1.0)  # orange-red; shading keeps the cylinder's shape
 FIRE_CORE_EMISSION = 0.45
 FIRE_CORE_SPECULAR = 0.0  # no white highlight washing the orange out
-SCORCH_RGBA = (0.3, 0.06, 0.02, 0.6)  # burnt ground under each fire
+SCORCH_RGBA = (0.3, 0.07, 0.03, 1.0)  # burnt ground under each fire, opaque (cheaper to draw)
 SCORCH_PAD = 0.3  # metres: scorch radius = fire radius · 1.2 + this
 SHADOWLESS_ALPHA = 0.3  # geoms more transparent than this cast no shadow
 DRONE_SHELL_ALPHA = 0.8  # the team-coloured shell, more opaque than the model's so it reads at a distance
 DRONE_MARKER_ALPHA = 0.45  # ground disc below each drone, in its team colour
 DRONE_MARKER_RADIUS = 0.3  # metres
-DROP_LINE_RADIUS = 0.012  # metres: the thin line from a drone down to its marker
-DROP_LINE_ALPHA = 0.35
+DROP_LINE_WIDTH = 1.5 / 480  # the thin line from a drone down to its marker, fraction of height
+DROP_LINE_ALPHA = 0.5
 DISC_HALF_THICKNESS = 0.004  # metres: scorch marks and drone markers lie flat on the floor
 MAX_GEOMS = 10_000
 ANTIALIAS_SAMPLES = 4  # multisamples with antialias=True; 0 without (4x faster on a CPU)
@@ -387,18 +387,20 @@ class SceneRenderer:
         scene: mujoco.MjvScene,
         start: np.ndarray,
         end: np.ndarray,
-        radius: float,
+        width_px: float,
         rgba: Sequence[float],
         emission: float,
     ) -> bool:
-        """A capsule from ``start`` to ``end``; False when the scene is full."""
-        geom = self._add_decor(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, rgba, emission)
+        """A line ``width_px`` pixels wide from ``start`` to ``end``; False when the scene is full.
+
+        Lines, not capsules: 80 trail capsules double a frame's cost in software rendering."""
+        geom = self._add_decor(scene, mujoco.mjtGeom.mjGEOM_LINE, rgba, emission)
         if geom is None:
             return False
         mujoco.mjv_connector(
             geom,
-            mujoco.mjtGeom.mjGEOM_CAPSULE,
-            radius,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            width_px,
             np.asarray(start, dtype=np.float64),
             np.asarray(end, dtype=np.float64),
         )
@@ -417,7 +419,8 @@ class SceneRenderer:
             colour = TEAM_COLOURS[index % 2]
             ground = np.array([position[0], position[1], 0.01])
             self._add_disc(scene, ground, DRONE_MARKER_RADIUS, (*colour, DRONE_MARKER_ALPHA), 0.3)
-            self._add_segment(scene, ground, position, DROP_LINE_RADIUS, (*colour, DROP_LINE_ALPHA), 0.0)
+            width = max(1.0, DROP_LINE_WIDTH * self.size[1])
+            self._add_segment(scene, ground, position, width, (*colour, DROP_LINE_ALPHA), 0.0)
 
     def _add_trails(self, scene: mujoco.MjvScene) -> None:
         """Capsules along each drone's recent path, alpha fading with age."""
@@ -428,9 +431,10 @@ class SceneRenderer:
             moved = np.linalg.norm(np.diff(points, axis=0), axis=1) > MIN_SEGMENT_LENGTH
             alphas = TRAIL_ALPHA * np.arange(1, len(points)) / (len(points) - 1)
             colour = TEAM_COLOURS[index % 2]
+            width = max(1.0, TRAIL_WIDTH * self.size[1])
             for age in np.flatnonzero(moved):
                 rgba = (*colour, float(alphas[age]))
-                if not self._add_segment(scene, points[age], points[age + 1], TRAIL_RADIUS, rgba, 0.3):
+                if not self._add_segment(scene, points[age], points[age + 1], width, rgba, 0.3):
                     return
 
     def close(self) -> None:
