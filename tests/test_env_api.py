@@ -166,3 +166,15 @@ def test_bad_render_mode_and_scenario():
         uavfire.parallel_env(1, render_mode="human")
     with pytest.raises(ValueError, match=r"\[1, 2, 3, 4, 5, 6\]"):
         uavfire.parallel_env(9)
+
+
+def test_observe_velocity_appends_three_entries(make_env):
+    env = make_env(1, seed=0, observe_velocity=True, spawn_jitter=0.0)
+    obs, _ = env.reset()
+    assert obs.shape == (2, 61) and env.observation_size == 61
+    np.testing.assert_allclose(obs[:, 58:], 0.5)  # at rest
+    for _ in range(15):
+        obs, *_ = env.step(np.array([[1.0, 0, 0], [0, 0, 0]]))
+    velocity = env.physics.drone_velocities()[0]
+    assert obs[0, 58] == pytest.approx((velocity[0] / 10.0 + 1) / 2, rel=1e-5) and obs[0, 58] > 0.9
+    assert uavfire.parallel_env(1, observe_velocity=True).observation_space("drone_0").shape == (61,)

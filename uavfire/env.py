@@ -146,7 +146,9 @@ class FireTeamEnv:
         )
         self.physics = ArenaPhysics(spec, load_dynamics(self.config.dynamics))
         self.task = FireMonitoringTask(self.scenario, self.config, self.reward_config, self.physics)
-        self.observation_size = obs_layout.observation_size(self.config.max_visible_fires)
+        self.observation_size = obs_layout.observation_size(
+            self.config.max_visible_fires, self.config.observe_velocity
+        )
         self._rng = np.random.default_rng(seed)
         self._renderer = None
         self._needs_reset = True

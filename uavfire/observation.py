@@ -11,6 +11,10 @@ index      size   entry (positions are divided by the arena size: in [0, 1])
 =========  =====  ============================================================
 
 Fires seen by any drone are known to every drone (information sharing).
+
+With ``observe_velocity=True`` (an extension, off by default: the paper's drones have no
+inertia, ours do) three entries follow: own velocity / top speed, mapped to [0, 1] by
+(v / v_max + 1) / 2.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ BASE_SIZE = 10
 FIRE_SLOT_SIZE = 4
 
 
-def observation_size(max_visible_fires: int) -> int:
-    """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12)."""
-    return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires
+VELOCITY_SIZE = 3
+
+
+def observation_size(max_visible_fires: int, observe_velocity: bool = False) -> int:
+    """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12),
+    plus 3 with ``observe_velocity``."""
+    return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + (VELOCITY_SIZE if observe_velocity else 0)

@@ -32,6 +32,8 @@ class TaskConfig:
     """Seconds per policy step (10 physics steps of 10 ms)."""
     max_visible_fires: int = 12
     """Paper: up to 12 fires in the observation."""
+    observe_velocity: bool = False
+    """Append own velocity (3 entries) to the observation.  Off: the paper's 58 entries."""
     sensor_range: float = 3.0
     """A drone sees a fire whose surface is within this horizontal distance (m)."""
     fire_below_range: float = 1.0
@@ -204,7 +206,9 @@ class FireMonitoringTask:
         positions = physics.drone_positions()
         n = self.num_drones
         slots = self.config.max_visible_fires
-        obs = np.zeros((n, obs_layout.observation_size(slots)), dtype=np.float64)
+        obs = np.zeros(
+            (n, obs_layout.observation_size(slots, self.config.observe_velocity)), dtype=np.float64
+        )
         scaled = np.clip(positions / size, 0.0, 1.0)
         obs[:, obs_layout.OWN_POSITION] = scaled
         lit_distance = self.fires.surface_distances(positions, self.box_half)
@@ -228,6 +232,10 @@ class FireMonitoringTask:
                 block = np.concatenate([chosen, np.ones((len(chosen), 1))], axis=1)
                 start = obs_layout.BASE_SIZE
                 obs[drone, start : start + block.size] = block.ravel()
+        if self.config.observe_velocity:
+            scale = self.max_step / (self.n_substeps * physics.timestep)  # top speeds, m/s
+            velocity = physics.drone_velocities() / scale
+            obs[:, -obs_layout.VELOCITY_SIZE :] = np.clip((velocity + 1.0) / 2.0, 0.0, 1.0)
         return obs.astype(np.float32)
 
     def get_reward(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
