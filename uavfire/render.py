@@ -140,7 +140,10 @@ def backend_error_message(reasons: dict[str, str], working: str | None = None) -
             parts.append(f"{backend.upper()} failed ({reason}); it needs {GL_PACKAGES[backend]}")
             packages.append(APT_PACKAGES[backend])
         else:
-            parts.append(f"MUJOCO_GL={backend} failed ({reason})")
+            parts.append(
+                f"MUJOCO_GL={backend} failed ({reason}; was mujoco imported before uavfire, "
+                "with MUJOCO_GL unset?)"
+            )
     if working is not None:
         return (
             f"off-screen rendering with {'; '.join(parts)}. {working.upper()} works here: "
