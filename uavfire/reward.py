@@ -54,18 +54,8 @@ COMPONENTS = (
     "optimal",
     "regeneration",
 )
-TERMS = (
-    "proximity",
-    "exploration",
-    "energy",
-    "edge",
-    "movement",
-    "stationary",
-    "discovery",
-    "lateral",
-    "optimal",
-    "collision",
-)
+MECHANISMS = ("regeneration",)  # components that shape other terms and have no term of their own
+TERMS = tuple(c for c in COMPONENTS if c not in MECHANISMS) + ("collision",)
 NORMALISED = ("proximity", "exploration", "energy")
 
 
