@@ -253,3 +253,32 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     model.policy.selection = "bogus"
     with pytest.raises(ValueError, match="selection"):
         model.predict(obs)
+
+
+def test_velocity_observation_is_the_scaled_displacement():
+    env = make_vec(num_sims=1, velocity_observation=True, crash_probability=0.0)
+    assert env.observation_space.shape == (61,)
+    obs = env.reset()
+    assert obs.shape == (2, 61) and np.all(obs[:, 58:] == 0.0)
+    sim = env.sims[0]
+    before = sim.physics.drone_positions().copy()
+    for _ in range(5):
+        obs, _, _, _ = env.step(np.tile([[1.0, 0.0, 0.0]], (2, 1)).astype(np.float32))
+        moved = sim.physics.drone_positions() - before
+        before = sim.physics.drone_positions().copy()
+    np.testing.assert_allclose(obs[:, 58:], moved / sim.task.max_step, atol=1e-5)
+    assert obs[0, 58] > 0.05  # flying +x
+    # The immediate-reward predictor still sees the paper's 58 numbers.
+    scores = env.predict_immediate_reward(obs, np.zeros((2, 3, 3)))
+    assert scores.shape == (2, 3) and np.all(np.isfinite(scores))
+    # The same feature as a policy wrapper: zero at the first call and after a jump (a reset).
+    seen = []
+    policy = env.velocity_feature.policy(lambda o: seen.append(o.copy()) or np.zeros((2, 3)), 58)
+    start = sim.reset(seed=1)[0]
+    policy(start)
+    policy(sim.step(np.tile([[1.0, 0.0, 0.0]], (2, 1)))[0])
+    far = start.copy()
+    far[:, 0] += 0.3  # 6 m along x: no drone covers that in one step
+    policy(far)
+    assert np.all(seen[0][:, 58:] == 0.0) and np.all(seen[2][:, 58:] == 0.0)
+    assert seen[1].shape == (2, 61)

@@ -39,6 +39,11 @@ class TrainConfig:
     """Drones per simulator (paper: 2)."""
     ape2: bool = True
     """APE2 action selection; False: plain TD3 with Gaussian exploration noise."""
+    velocity_observation: bool = True
+    """Append a velocity estimate (own displacement per step, 3 numbers) to the paper's 58.
+    Beyond the paper: its drones are kinematic; ours lag their setpoint by ~0.5 s and need
+    metres to brake, and from positions alone every learner we tried (APE2 and plain TD3)
+    settled on dashing at the fire and crashing in ~15 steps.  False: the paper's 58."""
     video: bool = True
     """Render ``videos/final.mp4`` with the final policy at the end."""
     device: str = "auto"

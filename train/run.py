@@ -223,6 +223,7 @@ class Trainer:
             num_drones=c.num_drones,
             seed=c.seed,
             curriculum=c.level,
+            velocity_observation=c.velocity_observation,
             **c.env_kwargs(),
         )
 
@@ -541,7 +542,13 @@ def final_policy(model: Any, config: TrainConfig) -> Any:
         actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
         return np.asarray(actions, dtype=np.float32)
 
-    return act
+    if not config.velocity_observation:
+        return act
+    from uavfire.agents.vec_env import VelocityFeature
+
+    probe = FireTeamEnv(config.scenario, num_drones=config.num_drones, **config.env_kwargs())
+    feature = VelocityFeature(probe.physics.arena_size, probe.task.max_step)
+    return feature.policy(act, probe.observation_size)
 
 
 def _metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps: int, wall: float) -> dict:
