@@ -183,3 +183,12 @@ def test_random_crash_rate(make_env):
     mean = 1 / per_step
     std_of_mean = np.sqrt((1 - per_step) / per_step**2 / len(lengths))
     assert abs(np.mean(lengths) - mean) < 4 * std_of_mean, (np.mean(lengths), mean)
+
+
+def test_dynamics_params_override_the_plug_in(make_env):
+    env = make_env(1, seed=0, dynamics_params={"max_horizontal_speed": 5.0, "velocity_gain": 3.0})
+    assert env.physics.dynamics.max_horizontal_speed == 5.0
+    assert env.physics.dynamics.params.gains.velocity_gain == 3.0
+    np.testing.assert_allclose(env.task.max_step[:2], 0.5)  # 5 m/s × 0.1 s
+    with pytest.raises(ValueError, match="bogus.*max_tilt_deg"):
+        make_env(1, dynamics_params={"bogus": 1.0})

@@ -144,7 +144,7 @@ class FireTeamEnv:
             fire_radius=self.scenario.fire_radius,
             fire_height=self.scenario.fire_height,
         )
-        self.physics = ArenaPhysics(spec, load_dynamics(self.config.dynamics))
+        self.physics = ArenaPhysics(spec, load_dynamics(self.config.dynamics, self.config.dynamics_params))
         self.task = FireMonitoringTask(self.scenario, self.config, self.reward_config, self.physics)
         self.observation_size = obs_layout.observation_size(
             self.config.max_visible_fires, self.config.observe_velocity

@@ -44,6 +44,8 @@ class TaskConfig:
     """A spreading fire never lights within this distance of a drone's centre (m)."""
     dynamics: str = "f450"
     """Drone plug-in name (``uavfire.dynamics.REGISTRY``)."""
+    dynamics_params: dict = dataclasses.field(default_factory=dict)
+    """Overrides of the plug-in's parameters, e.g. ``{"max_horizontal_speed": 5.0}``."""
     curriculum_level: int = 1
     """Start level; the trainer raises it every ``episodes_per_level`` episodes."""
 
