@@ -69,7 +69,7 @@ class TrainConfig:
     gradient_steps: int = 1
     """Gradient steps per update: one per team step, i.e. 0.5 per drone transition with
     2 drones (updates dominate the run time: ~5 ms each against ~1.5 ms per env step)."""
-    min_updates_per_episode: int = 0
+    min_updates_per_episode: int = 300
     """After warm-up, gradient steps owed at each episode's end so that every episode gets
     at least this many (crashes make early episodes ~15 steps: a fixed per-step ratio would
     leave the critic almost untrained)."""
@@ -83,6 +83,9 @@ class TrainConfig:
     """APE2's fixed noise levels (never annealed)."""
     ape2_draws: int = 2
     """Noisy candidates per level."""
+    ape2_action_scales: tuple[float, ...] = (0.5, 0.25)
+    """Candidates: the actor's action times these factors (beyond the paper; see
+    ``APE2Settings.action_scales``).  () for the paper's candidate set."""
     ape2_energy_coef: float = 0.05
     """Weight of ‖a − a_prev‖² in the candidate score."""
     ape2_heuristics: bool = True
@@ -97,6 +100,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
         object.__setattr__(self, "ape2_sigmas", tuple(float(s) for s in self.ape2_sigmas))
+        object.__setattr__(self, "ape2_action_scales", tuple(float(s) for s in self.ape2_action_scales))
         object.__setattr__(self, "env_overrides", dict(self.env_overrides))
         positive = ("episodes", "episodes_per_level", "max_steps", "num_envs", "num_drones", "batch_size")
         positive += ("buffer_size", "train_freq", "policy_delay", "checkpoint_every", "trajectory_every")

@@ -62,6 +62,10 @@ class APE2Settings:
     """Fixed Gaussian noise levels on the actor's action (normalised action units)."""
     draws_per_sigma: int = 2
     """Noisy candidates drawn per level."""
+    action_scales: tuple[float, ...] = (0.5, 0.25)
+    """Beyond the paper: the actor's action shrunk by these factors.  Noise around a
+    saturated actor (±1, clipped) never proposes a slow approach, and a quadrotor needs
+    one to stop at the fire instead of in it."""
     energy_coef: float = 0.05
     """Weight of ‖a − a_prev‖² in the score (a_prev: the row's last executed action)."""
     heuristics: bool = True
@@ -69,7 +73,8 @@ class APE2Settings:
 
     @property
     def num_candidates(self) -> int:
-        return 1 + len(self.noise_sigmas) * self.draws_per_sigma + (NUM_HEURISTICS if self.heuristics else 0)
+        noisy = len(self.noise_sigmas) * self.draws_per_sigma
+        return 1 + len(self.action_scales) + noisy + (NUM_HEURISTICS if self.heuristics else 0)
 
 
 def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> CandidateScorer:
@@ -124,11 +129,15 @@ def build_candidates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """All candidates (B, C, 3), clipped to [−1, 1], and their validity mask (B, C).
 
-    Order: actor action, noisy copies (sigma-major), heuristics.  With ``rng=None`` the
+    Order: actor action, its scaled copies, noisy copies (sigma-major), heuristics.  With ``rng=None`` the
     noisy copies are left out (deterministic selection)."""
     batch = len(actor_actions)
     parts = [actor_actions[:, None, :]]
     masks = [np.ones((batch, 1), dtype=bool)]
+    if settings.action_scales:
+        scales = np.asarray(settings.action_scales, dtype=np.float64)
+        parts.append(actor_actions[:, None, :] * scales[None, :, None])
+        masks.append(np.ones((batch, len(scales)), dtype=bool))
     if rng is not None and settings.noise_sigmas and settings.draws_per_sigma > 0:
         sigmas = np.repeat(np.asarray(settings.noise_sigmas, dtype=np.float64), settings.draws_per_sigma)
         noise = rng.standard_normal((batch, len(sigmas), 3)) * sigmas[None, :, None]
