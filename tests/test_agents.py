@@ -243,9 +243,12 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     actor_action, _ = model.predict(obs, deterministic=True)
     model.policy.selection = "ape2"
     chosen, _ = model.predict(obs, deterministic=True)
-    np.testing.assert_allclose(chosen, actor_action, atol=1e-6)  # no fire known: only the actor's
-    stochastic, _ = model.predict(obs, deterministic=False)
+    # No fire known, no noise: the actor's action or its shrunk copies, the critic's favourite.
     target = np.array([-0.7, 0.7, 0.0])
+    options = actor_action[:, None, :] * np.array([1.0, 0.5, 0.25])[None, :, None]
+    best = np.argmin(((options - target) ** 2).sum(axis=2), axis=1)
+    np.testing.assert_allclose(chosen, options[np.arange(2), best], atol=1e-6)
+    stochastic, _ = model.predict(obs, deterministic=False)
     assert (
         np.linalg.norm(stochastic - target, axis=1).sum()
         <= np.linalg.norm(actor_action - target, axis=1).sum()
