@@ -267,3 +267,46 @@ def test_crash_episode_reward_includes_collision(make_env):
     (_, rewards, *_rest, infos), _ = fly(env, [[1.0, 0, 0], [0, 0, 0]])
     assert infos[0]["reward_terms"]["collision"] == -10.0
     assert infos[1]["reward_terms"]["collision"] == 0.0
+
+
+def _velocity_obs(env, position, velocity, fire=None):
+    """One drone's observation with the velocity entries set (layout of uavfire.observation)."""
+    obs = np.zeros((1, env.observation_size))
+    obs[0, 0:3] = np.asarray(position) / (20, 10, 10)
+    if fire is not None:
+        obs[0, 7:10] = (fire[0] / 20, fire[1] / 10, 0.5)
+    top_speed = env.task.max_step / env.reward_predictor.control_period
+    obs[0, -3:] = (np.asarray(velocity) / top_speed + 1) / 2
+    return obs
+
+
+def test_predictor_models_the_velocity_lag_when_velocity_is_observed(make_env):
+    env = make_env(1, observe_velocity=True)
+    predictor = env.reward_predictor
+    obs = _velocity_obs(env, (10.0, 5.0, 5.0), (0.0, 0.0, 0.0))
+    step, velocity = predictor._motion(obs, np.array([[1.0, 0.0, 0.0]]))
+    # From rest a full command gains (10 m/s)(1 − e^(−0.1/0.5)) = 1.81 m/s, capped by the
+    # tilt limit at 6.87 m/s² × 0.1 s = 0.687 m/s; the step covers half of that speed.
+    assert velocity[0, 0] == pytest.approx(0.687, abs=1e-3)
+    assert step[0, 0] == pytest.approx(0.5 * 0.687 * 0.1, abs=1e-4)
+    kinematic = make_env(1).reward_predictor
+    assert kinematic._motion(obs[:, :58], np.array([[1.0, 0.0, 0.0]]))[0][0, 0] == pytest.approx(1.0)
+
+
+def test_predictor_prefers_braking_when_a_wall_is_near(make_env):
+    env = make_env(1, observe_velocity=True)
+    obs = _velocity_obs(env, (16.0, 5.0, 5.0), (9.0, 0.0, 0.0))  # 3.75 m from x = 20 at 9 m/s
+    scores = env.reward_predictor(np.repeat(obs, 3, axis=0), np.array([[1.0, 0, 0], [0, 0, 0], [-1.0, 0, 0]]))
+    assert scores[2] >= scores[1] > scores[0]  # both brakes saturate the tilt limit
+    # At rest in the middle of the arena nothing overruns: only the movement terms differ.
+    calm = _velocity_obs(env, (10.0, 5.0, 5.0), (0.0, 0.0, 0.0))
+    calm_scores = env.reward_predictor(np.repeat(calm, 2, axis=0), np.array([[1.0, 0, 0], [-1.0, 0, 0]]))
+    assert calm_scores[0] == calm_scores[1] == pytest.approx(-0.1)
+
+
+def test_predictor_vetoes_a_dash_at_the_fire(make_env):
+    env = make_env(1, observe_velocity=True)
+    fire = (10.0, 5.0)
+    obs = _velocity_obs(env, (6.0, 5.0, 3.0), (6.0, 0.0, 0.0), fire=fire)  # 3.5 m from the surface
+    dash, hold = env.reward_predictor(np.repeat(obs, 2, axis=0), np.array([[1.0, 0, 0], [-1.0, 0, 0]]))
+    assert hold > dash and dash < -5

@@ -332,10 +332,21 @@ class ImmediateRewardPredictor:
     """APE2's "simulated immediate reward" of a candidate action, a pure function of
     the observation and the action (no simulator access).
 
-    Predicts the next position kinematically (full command moves ``max_step_length``),
-    and scores proximity shaping (un-normalised, weighted), the optimal-distance bonus,
-    the danger penalty and the movement/stationary terms against the nearest known fire.
-    With no known fire only the movement terms count.
+    It predicts the drone's next position and scores, against the nearest known fire,
+    the proximity shaping (un-normalised, weighted), the optimal-distance bonus, the danger
+    penalty and the movement/stationary terms.  With no known fire only the movement
+    terms count.
+
+    Two motion models:
+
+    * the observation carries the drone's velocity (``observe_velocity=True``): the
+      velocity loop is a first-order lag (time constant ``velocity_lag`` s) with the
+      acceleration capped per axis; a candidate also pays the collision penalty per metre
+      by which, after the step, the drone could no longer stop short of the fire's surface
+      or an arena face (a real quadrotor needs metres to brake: a one-step kinematic
+      look-ahead picks a dash at the fire that overshoots into it);
+    * otherwise (the paper's 58 entries) it is kinematic: full command moves
+      ``max_step`` per step.
     """
 
     config: RewardConfig
@@ -344,14 +355,43 @@ class ImmediateRewardPredictor:
     fire_radius: float
     box_half_extent: float
     safety_margin: float
+    control_period: float = 0.1  # s
+    velocity_lag: float = 0.5  # s, 1 / velocity-loop gain
+    max_acceleration: float = 6.9  # m/s², horizontal (tilt-limited)
+    max_vertical_acceleration: float = 4.0  # m/s²
+    observe_velocity: bool = False
+
+    STOP_MARGIN = 0.25  # m: the lag model is approximate; keep a box-width's quarter spare
+
+    def _motion(self, observations: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted displacement (B, 3) over the step and velocity (B, 3) at its end."""
+        horizontal = actions[:, :2] / np.maximum(np.linalg.norm(actions[:, :2], axis=1, keepdims=True), 1.0)
+        command = np.concatenate([horizontal, actions[:, 2:]], axis=1) * self.max_step / self.control_period
+        if not self.observe_velocity:
+            return command * self.control_period, command
+        top_speed = self.max_step / self.control_period
+        velocity = (observations[:, -obs_layout.VELOCITY_SIZE :] * 2.0 - 1.0) * top_speed
+        change = (command - velocity) * (1.0 - np.exp(-self.control_period / self.velocity_lag))
+        limit = self.max_acceleration * self.control_period
+        norm = np.linalg.norm(change[:, :2], axis=1, keepdims=True)
+        change[:, :2] *= np.minimum(1.0, limit / np.maximum(norm, 1e-9))
+        vertical_limit = self.max_vertical_acceleration * self.control_period
+        change[:, 2] = np.clip(change[:, 2], -vertical_limit, vertical_limit)
+        after = velocity + change
+        return 0.5 * (velocity + after) * self.control_period, after
+
+    def _stopping_distance(self, speed: np.ndarray, acceleration: float | np.ndarray) -> np.ndarray:
+        """Metres a drone moving at ``speed`` (m/s, ≥ 0) covers before it stops, braking at
+        ``acceleration`` (m/s²) after one lag of reaction, plus ``STOP_MARGIN``."""
+        speed = np.maximum(speed, 0.0)
+        return speed * self.velocity_lag + speed**2 / (2.0 * acceleration) + self.STOP_MARGIN
 
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         c = self.config
         observations = np.asarray(observations, dtype=np.float64)
         actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
         position = observations[:, obs_layout.OWN_POSITION] * self.arena_size
-        horizontal = actions[:, :2] / np.maximum(np.linalg.norm(actions[:, :2], axis=1, keepdims=True), 1.0)
-        step = np.concatenate([horizontal, actions[:, 2:]], axis=1) * self.max_step
+        step, velocity = self._motion(observations, actions)
         after = position + step
         fire = observations[:, obs_layout.NEAREST_FIRE] * self.arena_size
         known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
@@ -370,4 +410,30 @@ class ImmediateRewardPredictor:
             score += c.movement_bonus * (moved > c.movement_threshold)
         if c.enabled("stationary"):
             score -= c.stationary_penalty * (moved < c.movement_threshold)
+        if self.observe_velocity:
+            score -= c.collision_penalty * self._overshoot(after, velocity, fire, known, distance)
         return score
+
+    def _overshoot(
+        self,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        fire: np.ndarray,
+        known: np.ndarray,
+        distance: np.ndarray,
+    ) -> np.ndarray:
+        """Metres (B,) by which the drone, at ``position`` with ``velocity``, would overrun the
+        known fire's surface or an arena face before it could stop; 0 where it can stop.
+        Graded, so that when every candidate is too late the hardest brake still wins."""
+        towards_fire = fire[:, :2] - position[:, :2]
+        towards_fire /= np.maximum(np.linalg.norm(towards_fire, axis=1, keepdims=True), 1e-9)
+        closing = np.sum(velocity[:, :2] * towards_fire, axis=1)
+        into_fire = np.where(known, self._stopping_distance(closing, self.max_acceleration) - distance, 0.0)
+        low = position - self.box_half_extent
+        high = self.arena_size - position - self.box_half_extent
+        braking = np.array([self.max_acceleration, self.max_acceleration, self.max_vertical_acceleration])
+        into_faces = np.maximum(
+            self._stopping_distance(-velocity, braking) - low,
+            self._stopping_distance(velocity, braking) - high,
+        ).max(axis=1)
+        return np.maximum(np.maximum(into_fire, into_faces), 0.0)

@@ -95,6 +95,7 @@ class FireMonitoringTask:
         self.step_count = 0
         self.crash: str | None = None
         self.crashed = np.zeros(self.num_drones, dtype=bool)
+        gains = getattr(getattr(dynamics, "params", None), "gains", None)
         self.predictor = ImmediateRewardPredictor(
             reward_config,
             physics.arena_size.copy(),
@@ -102,6 +103,13 @@ class FireMonitoringTask:
             scenario.fire_radius,
             self.box_half,
             self.safety_margin,
+            control_period=self.n_substeps * physics.timestep,
+            velocity_lag=1.0 / gains.velocity_gain if gains else 0.5,
+            max_acceleration=float(physics.model.opt.gravity[2] * -np.tan(np.radians(gains.max_tilt_deg)))
+            if gains
+            else 6.9,
+            max_vertical_acceleration=gains.max_vertical_acceleration if gains else 4.0,
+            observe_velocity=config.observe_velocity,
         )
 
     # ------------------------------------------------------------ curriculum
