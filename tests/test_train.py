@@ -174,3 +174,22 @@ def test_config_curriculum_and_validation(tmp_path: Path):
     path.write_text("episodes: 7\nnet_arch: [8, 8]\n")
     loaded = load_yaml(path)
     assert loaded.episodes == 7 and loaded.net_arch == (8, 8)
+
+
+def test_checkpoint_loads_as_a_team_policy(tiny_run: Path):
+    from uavfire.agents import load_team_policy
+    from uavfire.env import FireTeamEnv
+
+    model_zip = latest_checkpoint(tiny_run) / "model.zip"
+    env = FireTeamEnv(6, seed=0, max_steps=15)
+    obs, _ = env.reset()
+    for scenario in (6, None):  # APE2 selection, then the actor alone
+        policy = load_team_policy(model_zip, scenario)
+        for _ in range(3):
+            actions = policy(obs)
+            assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
+            obs, _, terminated, truncated, _ = env.step(actions)
+            if terminated or truncated:
+                obs, _ = env.reset()
+    with pytest.raises(FileNotFoundError):
+        load_team_policy(tiny_run / "no-such-model.zip")

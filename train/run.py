@@ -529,32 +529,15 @@ class Trainer:
 
 def final_policy(model: Any, config: TrainConfig) -> Any:
     """The trained team policy, obs (N, D) float32 → actions (N, 3): deterministic APE2
-    selection (actor action and heuristics, scored by the reward predictor and critics)
-    when the run used APE2, the actor alone otherwise."""
-    from uavfire.agents.ape2 import candidate_predictor
-    from uavfire.env import FireTeamEnv
+    selection when the run used APE2, the actor alone otherwise (``uavfire.agents.policy``)."""
+    from uavfire.agents.policy import team_policy
 
-    policy = model.policy
-    if config.ape2:
-        probe = FireTeamEnv(
-            config.scenario, num_drones=config.num_drones, **config.env_kwargs(), curriculum_level=5
-        )
-        policy.reward_predictor = candidate_predictor(probe.reward_predictor)
-        policy.selection = "ape2"
-    else:
-        policy.selection = "actor"
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.asarray(actions, dtype=np.float32)
-
-    if not config.velocity_observation:
-        return act
-    from uavfire.agents.vec_env import VelocityFeature
-
-    probe = FireTeamEnv(config.scenario, num_drones=config.num_drones, **config.env_kwargs())
-    feature = VelocityFeature(probe.physics.arena_size, probe.task.max_step)
-    return feature.policy(act, probe.observation_size)
+    return team_policy(
+        model,
+        config.scenario if config.ape2 else None,
+        num_drones=config.num_drones,
+        env_overrides={**config.env_kwargs(), "curriculum_level": 5},
+    )
 
 
 def _metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps: int, wall: float) -> dict:

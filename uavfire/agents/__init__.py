@@ -1,6 +1,17 @@
 """Agents: the SB3 VecEnv adapter and APE2-TD3."""
 
 from uavfire.agents.ape2 import APE2TD3, APE2Policy, APE2Settings, candidate_predictor
-from uavfire.agents.vec_env import EpisodeSummary, FireTeamVecEnv
+from uavfire.agents.policy import load_team_policy, team_policy
+from uavfire.agents.vec_env import EpisodeSummary, FireTeamVecEnv, VelocityFeature
 
-__all__ = ["APE2TD3", "APE2Policy", "APE2Settings", "EpisodeSummary", "FireTeamVecEnv", "candidate_predictor"]
+__all__ = [
+    "APE2TD3",
+    "APE2Policy",
+    "APE2Settings",
+    "EpisodeSummary",
+    "FireTeamVecEnv",
+    "VelocityFeature",
+    "candidate_predictor",
+    "load_team_policy",
+    "team_policy",
+]

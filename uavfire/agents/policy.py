@@ -1,0 +1,77 @@
+"""A trained model as a team policy: observations (N, 58) float32 → actions (N, 3).
+
+Handles what a bare ``model.predict`` does not: a model trained with the velocity
+observation (``FireTeamVecEnv(velocity_observation=True)``, 61 inputs) gets the velocity
+estimate from consecutive observations, and an APE2-trained model acts by deterministic
+APE2 selection (actor action, its shrunk copies and the heuristics, scored by the
+scenario's reward predictor and the critics) when the scenario is known.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def team_policy(
+    model: Any,
+    scenario: int | None = None,
+    *,
+    num_drones: int = 2,
+    env_overrides: dict[str, Any] | None = None,
+) -> Policy:
+    """The deterministic team policy of an ``APE2TD3`` (or SB3 ``TD3``) model.
+
+    ``env_overrides`` are those of the env the policy will act in (the predictor follows
+    its curriculum level, 5 unless given).  Without ``scenario`` the actor alone acts."""
+    from uavfire.agents.ape2 import candidate_predictor
+    from uavfire.agents.vec_env import VelocityFeature
+    from uavfire.env import FireTeamEnv
+
+    overrides = {"curriculum_level": 5, **(env_overrides or {})}
+    probe = FireTeamEnv(scenario or 1, num_drones=num_drones, **overrides)
+    policy = model.policy
+    if hasattr(policy, "selection"):
+        policy.selection = "actor"
+        if scenario is not None and getattr(model, "exploration", None) == "ape2":
+            policy.reward_predictor = candidate_predictor(probe.reward_predictor)
+            policy.selection = "ape2"
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        return np.asarray(actions, dtype=np.float32).reshape(len(obs), 3)
+
+    inputs = int(model.observation_space.shape[0])
+    if inputs == probe.observation_size:
+        return act
+    if inputs == probe.observation_size + VelocityFeature.size:
+        feature = VelocityFeature(probe.physics.arena_size, probe.task.max_step)
+        return feature.policy(act, probe.observation_size)
+    raise ValueError(
+        f"the model takes {inputs} inputs; this env gives {probe.observation_size} (+3 velocity)"
+    )
+
+
+def load_team_policy(
+    path: str | Path,
+    scenario: int | None = None,
+    *,
+    num_drones: int = 2,
+    env_overrides: dict[str, Any] | None = None,
+    device: str = "cpu",
+) -> Policy:
+    """:func:`team_policy` of the model saved at ``path`` (an SB3 ``.zip``)."""
+    from uavfire.agents.ape2 import APE2TD3
+
+    path = Path(path)
+    if not path.is_file() and path.with_suffix(".zip").is_file():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"no model at {path}")
+    model = APE2TD3.load(str(path), device=device)
+    return team_policy(model, scenario, num_drones=num_drones, env_overrides=env_overrides)
