@@ -16,7 +16,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("eval.bench", "measure physics, env and learner speed"),
     "train": ("train.run", "train APE2-TD3 (or plain TD3) on a scenario into a run folder"),
-    "figures": ("train.figures_cli", "draw figures: 'run DIR' for a training run"),
+    "figures": ("train.figures_cli", "draw figures: 'run DIR' (a training run), 'scenarios' (all six)"),
     "render": ("eval.render_cli", "render a policy's episodes to an MP4, off-screen"),
 }
 
