@@ -181,7 +181,9 @@ def test_checkpoint_loads_as_a_team_policy(tiny_run: Path):
     from uavfire.env import FireTeamEnv
 
     model_zip = latest_checkpoint(tiny_run) / "model.zip"
-    env = FireTeamEnv(6, seed=0, max_steps=15)
+    # The run observed the env's velocity (the default); its config says so.
+    env = FireTeamEnv(6, seed=0, max_steps=15, observe_velocity=True)
+    assert env.observation_size == 61
     obs, _ = env.reset()
     for scenario in (6, None):  # APE2 selection, then the actor alone
         policy = load_team_policy(model_zip, scenario)

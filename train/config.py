@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 DEVICES = ("auto", "cpu", "cuda")
+VELOCITY_OBSERVATIONS = ("env", "displacement", "none")
 
 
 @dataclass(frozen=True)
@@ -39,11 +40,13 @@ class TrainConfig:
     """Drones per simulator (paper: 2)."""
     ape2: bool = True
     """APE2 action selection; False: plain TD3 with Gaussian exploration noise."""
-    velocity_observation: bool = True
-    """Append a velocity estimate (own displacement per step, 3 numbers) to the paper's 58.
-    Beyond the paper: its drones are kinematic; ours lag their setpoint by ~0.5 s and need
-    metres to brake, and from positions alone every learner we tried (APE2 and plain TD3)
-    settled on dashing at the fire and crashing in ~15 steps.  False: the paper's 58."""
+    velocity_observation: str = "env"
+    """Beyond the paper: the drone's velocity in the observation.  Its drones are kinematic;
+    ours lag their setpoint by ~0.5 s and need metres to brake, and from positions alone
+    every learner we tried (APE2 and plain TD3) settled on dashing at the fire and crashing
+    in ~15 steps.  "env": the env's ``observe_velocity`` (3 more entries, and APE2's reward
+    predictor then models braking); "displacement": the VecEnv's own estimate
+    (``VelocityFeature``); "none": the paper's 58 numbers."""
     video: bool = True
     """Render ``videos/final.mp4`` with the final policy at the end."""
     device: str = "auto"
@@ -110,12 +113,16 @@ class TrainConfig:
             raise ValueError(f"config field(s) {bad} must be >= 1")
         if self.learning_starts < 0 or self.gradient_steps < 0 or self.min_updates_per_episode < 0:
             raise ValueError("learning_starts, gradient_steps and min_updates_per_episode must be >= 0")
+        if self.velocity_observation not in VELOCITY_OBSERVATIONS:
+            given = self.velocity_observation
+            raise ValueError(f"velocity_observation must be one of {VELOCITY_OBSERVATIONS}, got {given!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
         if not self.net_arch:
             raise ValueError("net_arch needs at least one hidden layer")
-        if "max_steps" in self.env_overrides:
-            raise ValueError("set max_steps as a config field, not in env_overrides")
+        for name in ("max_steps", "observe_velocity"):
+            if name in self.env_overrides:
+                raise ValueError(f"set {name} through the config's own fields, not env_overrides")
 
     def level(self, episode: int) -> int:
         """Paper's curriculum: the level (1…5) of the episode with this 0-based index."""
@@ -123,7 +130,8 @@ class TrainConfig:
 
     def env_kwargs(self) -> dict[str, Any]:
         """Overrides for ``FireTeamEnv``."""
-        return {"max_steps": self.max_steps, **self.env_overrides}
+        velocity = {"observe_velocity": True} if self.velocity_observation == "env" else {}
+        return {"max_steps": self.max_steps, **velocity, **self.env_overrides}
 
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)

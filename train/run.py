@@ -223,7 +223,7 @@ class Trainer:
             num_drones=c.num_drones,
             seed=c.seed,
             curriculum=c.level,
-            velocity_observation=c.velocity_observation,
+            velocity_observation=c.velocity_observation == "displacement",
             **c.env_kwargs(),
         )
 

@@ -1,8 +1,10 @@
 """A trained model as a team policy: observations (N, 58) float32 → actions (N, 3).
 
-Handles what a bare ``model.predict`` does not: a model trained with the velocity
-observation (``FireTeamVecEnv(velocity_observation=True)``, 61 inputs) gets the velocity
-estimate from consecutive observations, and an APE2-trained model acts by deterministic
+Handles what a bare ``model.predict`` does not: a model trained on the VecEnv's
+displacement feature (``FireTeamVecEnv(velocity_observation=True)``: 61 inputs while the
+env gives 58) gets that estimate from consecutive observations; a model trained with the
+env's ``observe_velocity`` needs that override in ``env_overrides`` (``load_team_policy``
+reads it from the run's ``config.yaml``); and an APE2-trained model acts by deterministic
 APE2 selection (actor action, its shrunk copies and the heuristics, scored by the
 scenario's reward predictor and the critics) when the scenario is known.
 """
@@ -74,4 +76,12 @@ def load_team_policy(
     if not path.is_file():
         raise FileNotFoundError(f"no model at {path}")
     model = APE2TD3.load(str(path), device=device)
-    return team_policy(model, scenario, num_drones=num_drones, env_overrides=env_overrides)
+    overrides = dict(env_overrides or {})
+    run_config = path.resolve().parent.parent.parent / "config.yaml"  # <run>/checkpoints/ep-N/model.zip
+    if "observe_velocity" not in overrides and run_config.is_file():
+        import yaml
+
+        trained = yaml.safe_load(run_config.read_text()) or {}
+        if trained.get("velocity_observation") == "env":
+            overrides["observe_velocity"] = True
+    return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides)
