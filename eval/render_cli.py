@@ -46,25 +46,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavfire.cli import UserError
-    from uavfire.render import GLBackendError, load_checkpoint_policy, make_policy
+    from uavfire.render import GLBackendError, make_policy
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
     if args.out.suffix.lower() != ".mp4":
         raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
+    overrides: dict = {}
     if args.checkpoint is not None:
-        policy = load_checkpoint_policy(args.checkpoint, scenario=args.scenario, num_drones=args.num_drones)
+        from uavfire.agents import load_team_policy, trained_env_overrides
+
+        overrides = trained_env_overrides(args.checkpoint)
+        policy = load_team_policy(
+            args.checkpoint, args.scenario, num_drones=args.num_drones, env_overrides=overrides
+        )
     else:
         policy = make_policy(args.policy, scenario=args.scenario, num_drones=args.num_drones, seed=args.seed)
     started = time.perf_counter()
     try:
-        path = _record(args, policy)
+        path = _record(args, policy, overrides)
     except GLBackendError as error:
         raise UserError(str(error)) from error
     log.info("uavfire render: %s (%.1f s)", path, time.perf_counter() - started)
     return 0
 
 
-def _record(args: argparse.Namespace, policy) -> Path:
+def _record(args: argparse.Namespace, policy, env_overrides: dict) -> Path:
     from uavfire.render import record_episodes
 
     return record_episodes(
@@ -80,4 +86,5 @@ def _record(args: argparse.Namespace, policy) -> Path:
         camera=args.camera,
         num_drones=args.num_drones,
         shadows=args.shadows,
+        env_overrides=env_overrides or None,
     )

@@ -218,14 +218,16 @@ def test_checkpoint_renders(tmp_path):
 
     model = sb3.TD3("MlpPolicy", Rows(), policy_kwargs={"net_arch": [8]}, buffer_size=10, device="cpu")
     model.save(tmp_path / "model")
-    policy = render.load_checkpoint_policy(tmp_path / "model", scenario=1)  # the .zip found
+    from uavfire.agents import load_team_policy
+
+    policy = load_team_policy(tmp_path / "model", scenario=1)  # the .zip found
     actions = policy(np.zeros((2, 58), np.float32))
     assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
     path = render.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, width=64, height=48)
     assert iio.imread(path).shape == (3, 48, 64, 3)
     with pytest.raises(ValueError, match="cannot load"):
         (tmp_path / "broken.zip").write_bytes(b"not a zip")
-        render.load_checkpoint_policy(tmp_path / "broken.zip")
+        load_team_policy(tmp_path / "broken.zip")
 
 
 def test_figures_scenarios_command(tmp_path):

@@ -52,4 +52,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run as `python -m uavfire.cli`: import ourselves as `uavfire.cli`, so that the
+    # UserError subcommands raise is the class `main` catches.
+    from uavfire.cli import main as package_main
+
+    sys.exit(package_main())

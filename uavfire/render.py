@@ -478,56 +478,6 @@ def make_policy(
         env.close()
 
 
-def load_checkpoint_policy(
-    path: str | os.PathLike[str],
-    *,
-    scenario: int | None = None,
-    num_drones: int = 2,
-    env_overrides: dict[str, Any] | None = None,
-    device: str = "cpu",
-) -> Policy:
-    """The deterministic policy of a model saved by SB3's ``save`` (APE2-TD3 or plain TD3).
-
-    ``path`` is the ``.zip`` (the suffix may be left off).  An APE2-TD3 trained with APE2
-    exploration acts by APE2 selection (actor action and heuristics scored by the
-    scenario's reward predictor and the critics) when ``scenario`` is given, as the
-    training run's final video does; otherwise, and for plain TD3, by the actor alone."""
-    path = Path(path)
-    if not path.exists() and path.with_suffix(".zip").is_file():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (expected an SB3 .zip)")
-    try:
-        from uavfire.agents.ape2 import APE2TD3 as model_class
-    except ImportError:  # the agents package is optional for rendering
-        from stable_baselines3 import TD3 as model_class
-    try:
-        model = model_class.load(str(path), device=device)
-    except Exception as error:
-        raise ValueError(f"cannot load checkpoint {str(path)!r}: {type(error).__name__}: {error}") from error
-    policy = model.policy
-    if hasattr(policy, "selection"):
-        policy.selection = "actor"
-        if scenario is not None and getattr(model, "exploration", None) == "ape2":
-            from uavfire.agents.ape2 import candidate_predictor
-            from uavfire.env import FireTeamEnv
-
-            overrides = {"curriculum_level": 5, **(env_overrides or {})}
-            probe = FireTeamEnv(scenario, num_drones=num_drones, **overrides)
-            policy.reward_predictor = candidate_predictor(probe.reward_predictor)
-            policy.selection = "ape2"
-            probe.close()
-    log.info(
-        "loaded %s (%s, selection %s)", path, type(model).__name__, getattr(policy, "selection", "actor")
-    )
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        actions, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.asarray(actions, dtype=np.float32).reshape(len(obs), 3)
-
-    return act
-
-
 # --------------------------------------------------------------------------- video
 def record_episodes(
     scenario: int,
