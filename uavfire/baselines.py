@@ -37,18 +37,18 @@ class _Geometry:
         self.optimal = env.reward_config.optimal_distance
         self.altitude = env.scenario.spawn_altitude
         dynamics = env.physics.dynamics
-        self.speed_scale = np.array(
-            [dynamics.max_horizontal_speed, dynamics.max_horizontal_speed, dynamics.max_vertical_speed]
-        )
+        self.speed_scale = dynamics.top_speed
+        self.lag = dynamics.velocity_time_constant  # s
+        self.lateral_acceleration = self.LATERAL_FRACTION * dynamics.max_horizontal_acceleration
 
-    BRAKING = 3.0  # m/s², well inside what a 35° tilt can brake (6.9 m/s²)
-    LAG = 0.5  # s, the velocity loop's time constant (1 / velocity_gain)
+    BRAKING = 3.0  # m/s², well inside what the F450's 35° tilt limit can brake (6.9 m/s²)
+    LATERAL_FRACTION = 0.6  # of the controller's horizontal acceleration limit, for the orbit
     CRUISE = 6.0  # m/s
 
     def stopping_speed(self, distance: float) -> float:
         """Largest speed (m/s) from which the drone stops within ``distance`` (m):
         d = v·lag + v²/(2·braking), solved for v, capped at the cruise speed."""
-        a, lag = self.BRAKING, self.LAG
+        a, lag = self.BRAKING, self.lag
         return min(self.CRUISE, a * (-lag + np.sqrt(lag * lag + 2.0 * max(distance, 0.0) / a)))
 
     def velocity_towards(self, position: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -119,10 +119,8 @@ class LawnmowerPolicy(_Geometry):
 class OrbitPolicy(_Geometry):
     """Perimeter orbit: circle the nearest known fire at the optimal distance d* from its
     surface (counter-clockwise for left starters, clockwise for right), at the tangential
-    speed a 35° tilt can hold on that circle; with no fire known, fly toward the arena's
-    centre line to search."""
-
-    LATERAL_ACCELERATION = 0.6 * 9.81 * np.tan(np.radians(35.0))  # m/s², 60 % of the tilt limit
+    speed that 60 % of the controller's acceleration limit can hold on that circle; with no
+    fire known, fly toward the arena's centre line to search."""
 
     LEAD = 0.7  # rad: the carrot's lead along the circle
 
@@ -132,7 +130,7 @@ class OrbitPolicy(_Geometry):
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         actions = np.zeros((len(observations), 3))
         radius = self.fire_radius + self.box_half + self.optimal  # orbit radius about the axis, m
-        orbit_speed = np.sqrt(self.LATERAL_ACCELERATION * radius)  # m/s that the circle allows
+        orbit_speed = np.sqrt(self.lateral_acceleration * radius)  # m/s that the circle allows
         for drone, obs in enumerate(observations):
             position = obs[obs_layout.OWN_POSITION] * self.arena
             fire = obs[obs_layout.NEAREST_FIRE] * self.arena

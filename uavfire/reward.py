@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavfire import observation as obs_layout
+from uavfire.dynamics.base import velocity_setpoints
 
 COMPONENTS = (
     "proximity",
@@ -365,11 +366,10 @@ class ImmediateRewardPredictor:
 
     def _motion(self, observations: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted displacement (B, 3) over the step and velocity (B, 3) at its end."""
-        horizontal = actions[:, :2] / np.maximum(np.linalg.norm(actions[:, :2], axis=1, keepdims=True), 1.0)
-        command = np.concatenate([horizontal, actions[:, 2:]], axis=1) * self.max_step / self.control_period
+        top_speed = self.max_step / self.control_period
+        command = velocity_setpoints(actions, top_speed)
         if not self.observe_velocity:
             return command * self.control_period, command
-        top_speed = self.max_step / self.control_period
         velocity = (observations[:, -obs_layout.VELOCITY_SIZE :] * 2.0 - 1.0) * top_speed
         change = (command - velocity) * (1.0 - np.exp(-self.control_period / self.velocity_lag))
         limit = self.max_acceleration * self.control_period

@@ -83,19 +83,14 @@ class FireMonitoringTask:
         self.reward = RewardModel(reward_config, self.num_drones, physics.arena_size)
         self.box_half = float(physics.box_half_extent[0])
         dynamics = physics.dynamics
-        self.max_step = (
-            np.array(
-                [dynamics.max_horizontal_speed, dynamics.max_horizontal_speed, dynamics.max_vertical_speed]
-            )
-            * self.n_substeps
-            * physics.timestep
-        )
+        self.control_period = self.n_substeps * physics.timestep  # s, as simulated
+        self.top_speed = dynamics.top_speed  # (3,) m/s at full command
+        self.max_step = self.top_speed * self.control_period
         self.known = np.zeros(config.fire_pool_size, dtype=bool)
         self.level = config.curriculum_level
         self.step_count = 0
         self.crash: str | None = None
         self.crashed = np.zeros(self.num_drones, dtype=bool)
-        gains = getattr(getattr(dynamics, "params", None), "gains", None)
         self.predictor = ImmediateRewardPredictor(
             reward_config,
             physics.arena_size.copy(),
@@ -103,12 +98,10 @@ class FireMonitoringTask:
             scenario.fire_radius,
             self.box_half,
             self.safety_margin,
-            control_period=self.n_substeps * physics.timestep,
-            velocity_lag=1.0 / gains.velocity_gain if gains else 0.5,
-            max_acceleration=float(physics.model.opt.gravity[2] * -np.tan(np.radians(gains.max_tilt_deg)))
-            if gains
-            else 6.9,
-            max_vertical_acceleration=gains.max_vertical_acceleration if gains else 4.0,
+            control_period=self.control_period,
+            velocity_lag=dynamics.velocity_time_constant,
+            max_acceleration=dynamics.max_horizontal_acceleration,
+            max_vertical_acceleration=dynamics.max_vertical_acceleration,
             observe_velocity=config.observe_velocity,
         )
 
@@ -243,8 +236,7 @@ class FireMonitoringTask:
                 start = obs_layout.BASE_SIZE
                 obs[drone, start : start + block.size] = block.ravel()
         if self.config.observe_velocity:
-            scale = self.max_step / (self.n_substeps * physics.timestep)  # top speeds, m/s
-            velocity = physics.drone_velocities() / scale
+            velocity = physics.drone_velocities() / self.top_speed
             obs[:, -obs_layout.VELOCITY_SIZE :] = np.clip((velocity + 1.0) / 2.0, 0.0, 1.0)
         return obs.astype(np.float32)
 

@@ -27,6 +27,12 @@ class DroneDynamics(abc.ABC):
     max_horizontal_speed: float
     #: Largest vertical speed setpoint (m/s).
     max_vertical_speed: float
+    #: Time constant (s) of the velocity loop's response to a setpoint step.
+    velocity_time_constant: float
+    #: Largest horizontal and vertical acceleration (m/s²) the controller commands; set by
+    #: ``bind`` (they may depend on the model's gravity).
+    max_horizontal_acceleration: float
+    max_vertical_acceleration: float
 
     @abc.abstractmethod
     def bind(self, model: mujoco.MjModel, prefixes: list[str], root_joints: list[int]) -> None:
@@ -47,17 +53,23 @@ class DroneDynamics(abc.ABC):
         ``velocity_setpoints`` is (num_drones, 3), world frame, m/s.
         """
 
-    def setpoints_from_actions(self, actions: np.ndarray) -> np.ndarray:
-        """Normalised actions in [-1, 1]^3 → velocity setpoints (m/s), world frame.
+    @property
+    def top_speed(self) -> np.ndarray:
+        """(3,) speed (m/s) a full command asks for along x, y and z."""
+        return np.array([self.max_horizontal_speed, self.max_horizontal_speed, self.max_vertical_speed])
 
-        The horizontal part is clipped to the unit disk, so a full command in any
-        horizontal direction asks for ``max_horizontal_speed``.
-        """
-        actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        horizontal = actions[:, :2]
-        norm = np.linalg.norm(horizontal, axis=1, keepdims=True)
-        horizontal = horizontal / np.maximum(norm, 1.0)
-        return np.concatenate(
-            [horizontal * self.max_horizontal_speed, actions[:, 2:3] * self.max_vertical_speed],
-            axis=1,
-        )
+    def setpoints_from_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Normalised actions in [-1, 1]^3 → velocity setpoints (m/s), world frame."""
+        return velocity_setpoints(actions, self.top_speed)
+
+
+def velocity_setpoints(actions: np.ndarray, top_speed: np.ndarray) -> np.ndarray:
+    """Normalised actions (B, 3) in [-1, 1] → velocity setpoints (B, 3), m/s.
+
+    The horizontal part is clipped to the unit disk, so a full command in any horizontal
+    direction asks for the top horizontal speed.  ``top_speed`` is (3,) per axis.
+    """
+    actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+    norm = np.linalg.norm(actions[:, :2], axis=1, keepdims=True)
+    scaled = np.concatenate([actions[:, :2] / np.maximum(norm, 1.0), actions[:, 2:3]], axis=1)
+    return scaled * top_speed

@@ -70,6 +70,8 @@ class QuadrotorDynamics(DroneDynamics):
         self.mjcf_path = ASSETS / "drones" / self.params.model_file
         self.max_horizontal_speed = self.params.max_horizontal_speed
         self.max_vertical_speed = self.params.max_vertical_speed
+        self.velocity_time_constant = 1.0 / self.params.gains.velocity_gain
+        self.max_vertical_acceleration = self.params.gains.max_vertical_acceleration
         self._bound = False
 
     # ---------------------------------------------------------------- binding
@@ -110,6 +112,7 @@ class QuadrotorDynamics(DroneDynamics):
         self._thrust_low = self.thrust_range[..., 0].copy()
         self._thrust_high = self.thrust_range[..., 1].copy()
         self._tan_tilt = float(np.tan(np.radians(self.params.gains.max_tilt_deg)))
+        self.max_horizontal_acceleration = gravity * self._tan_tilt
         # Plain-Python copies for the per-step loop in `apply`.
         self._count = len(self.body_ids)
         self._qpos_adr = [int(a) for a in qpos]
