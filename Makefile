@@ -8,7 +8,9 @@ SCENARIO ?= 5
 EPISODES ?=
 SEED ?=
 OUT ?=
-TRAIN_ARGS := --scenario $(SCENARIO) $(if $(EPISODES),--episodes $(EPISODES)) $(if $(SEED),--seed $(SEED)) $(if $(OUT),--out $(OUT))
+# ARGS: any further `uavfire train` flags, e.g. make train SCENARIO=2 ARGS="--max-steps 40 --no-video"
+ARGS ?=
+TRAIN_ARGS := --scenario $(SCENARIO) $(if $(EPISODES),--episodes $(EPISODES)) $(if $(SEED),--seed $(SEED)) $(if $(OUT),--out $(OUT)) $(ARGS)
 
 .PHONY: setup test lint format train bench clean
 

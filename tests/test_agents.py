@@ -134,7 +134,7 @@ def make_model(env, **kwargs) -> APE2TD3:
 def test_ape2_executes_the_argmax_of_a_known_critic(monkeypatch):
     env = make_vec(num_sims=1)
     zero_reward = lambda obs, candidates: np.zeros(candidates.shape[:2])  # noqa: E731
-    model = make_model(env, reward_predictor=zero_reward, ape2=APE2Settings(energy_coef=0.0))
+    model = make_model(env, candidate_scorer=zero_reward, ape2=APE2Settings(energy_coef=0.0))
     target = np.array([0.3, -0.5, 0.1], dtype=np.float32)
     model.critic = PreferenceCritic(target)
     recorder = Recorder()
@@ -155,7 +155,7 @@ def test_ape2_adds_the_immediate_reward_and_energy_terms(monkeypatch):
     env = make_vec(num_sims=1)
     target = np.array([0.9, 0.0, 0.0])
     prefer_target = lambda obs, cand: -10.0 * ((cand - target) ** 2).sum(axis=2)  # noqa: E731
-    model = make_model(env, reward_predictor=prefer_target, ape2=APE2Settings(energy_coef=0.0))
+    model = make_model(env, candidate_scorer=prefer_target, ape2=APE2Settings(energy_coef=0.0))
     model.critic = PreferenceCritic([-0.9, 0.0, 0.0])  # the critic pulls the other way, 10× weaker
     recorder = Recorder()
     monkeypatch.setattr(ape2_module, "build_candidates", recorder)
@@ -207,15 +207,13 @@ def test_warmup_is_uniform_random_and_gaussian_mode_is_stock_td3():
 def test_heuristics_toward_when_far_away_when_near_retreat_inside_margin():
     env = FireTeamEnv(6, seed=0)
     geometry = env.reward_predictor
-    arena = env.physics.arena_size
     fire = np.array([10.0, 5.0, 5.0])
-    obs = np.zeros((4, 58), dtype=np.float32)
     centre_gap = geometry.fire_radius + geometry.box_half_extent
     optimal = geometry.config.optimal_distance
     surface = (5.0, optimal, (optimal + geometry.safety_margin) / 2 + 0.0, geometry.safety_margin / 2)
-    for row, distance in enumerate(surface):
-        obs[row, obs_layout.OWN_POSITION] = np.array([10.0 - centre_gap - distance, 5.0, 3.0]) / arena
-        obs[row, obs_layout.NEAREST_FIRE] = fire / arena
+    positions = np.array([[10.0 - centre_gap - distance, 5.0, 3.0] for distance in surface])
+    spec = env.observation_spec
+    obs = obs_layout.encode(spec, positions, np.zeros(4), positions, np.tile(fire, (4, 1, 1)))
     candidates, known = heuristic_candidates(obs, geometry)
     assert candidates.shape == (4, 4, 3) and known.all()
     assert np.all(candidates[0, :, 0] > 0.0)  # far: every candidate closes in (+x)
@@ -224,10 +222,10 @@ def test_heuristics_toward_when_far_away_when_near_retreat_inside_margin():
     assert candidates[2, 0, 0] < 0.0  # nearer than d*: backs off
     assert np.all(candidates[3, :, 0] < 0.0)  # inside the safety margin: retreats
     # The approach is gentle: closing 10 % of a 4 m gap per step is a 0.4 command, not 1.
-    assert candidates[0, 0, 0] == pytest.approx(0.1 * (5.0 - optimal) / geometry.max_step[0], rel=1e-3)
+    assert candidates[0, 0, 0] == pytest.approx(0.1 * (5.0 - optimal) / geometry.step_length[0], rel=1e-3)
     assert np.all(np.linalg.norm(candidates[..., :2], axis=2) <= 1.0 + 1e-9)
     assert np.all(candidates[..., 2] == 0.0)
-    obs[:, obs_layout.NEAREST_FIRE] = 0.0
+    obs = obs_layout.encode(spec, positions, np.zeros(4), positions, np.zeros((4, 0, 3)))
     assert not heuristic_candidates(obs, geometry)[1].any()
 
 
@@ -236,8 +234,8 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     model = make_model(env)
     model.policy.critic = PreferenceCritic([-0.7, 0.7, 0.0])
     predictor = FireTeamEnv(6, seed=0).reward_predictor
-    model.policy.reward_predictor = candidate_predictor(lambda o, a: np.zeros(len(o)))
-    model.policy.reward_predictor.geometry = predictor
+    model.policy.candidate_scorer = candidate_predictor(lambda o, a: np.zeros(len(o)))
+    model.policy.candidate_scorer.geometry = predictor
     obs = env.reset()
     model.policy.selection = "actor"
     actor_action, _ = model.predict(obs, deterministic=True)
@@ -256,32 +254,3 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     model.policy.selection = "bogus"
     with pytest.raises(ValueError, match="selection"):
         model.predict(obs)
-
-
-def test_velocity_observation_is_the_scaled_displacement():
-    env = make_vec(num_sims=1, velocity_observation=True, crash_probability=0.0)
-    assert env.observation_space.shape == (61,)
-    obs = env.reset()
-    assert obs.shape == (2, 61) and np.all(obs[:, 58:] == 0.0)
-    sim = env.sims[0]
-    before = sim.physics.drone_positions().copy()
-    for _ in range(5):
-        obs, _, _, _ = env.step(np.tile([[1.0, 0.0, 0.0]], (2, 1)).astype(np.float32))
-        moved = sim.physics.drone_positions() - before
-        before = sim.physics.drone_positions().copy()
-    np.testing.assert_allclose(obs[:, 58:], moved / sim.task.max_step, atol=1e-5)
-    assert obs[0, 58] > 0.05  # flying +x
-    # The immediate-reward predictor still sees the paper's 58 numbers.
-    scores = env.predict_immediate_reward(obs, np.zeros((2, 3, 3)))
-    assert scores.shape == (2, 3) and np.all(np.isfinite(scores))
-    # The same feature as a policy wrapper: zero at the first call and after a jump (a reset).
-    seen = []
-    policy = env.velocity_feature.policy(lambda o: seen.append(o.copy()) or np.zeros((2, 3)), 58)
-    start = sim.reset(seed=1)[0]
-    policy(start)
-    policy(sim.step(np.tile([[1.0, 0.0, 0.0]], (2, 1)))[0])
-    far = start.copy()
-    far[:, 0] += 0.3  # 6 m along x: no drone covers that in one step
-    policy(far)
-    assert np.all(seen[0][:, 58:] == 0.0) and np.all(seen[2][:, 58:] == 0.0)
-    assert seen[1].shape == (2, 61)

@@ -64,7 +64,7 @@ def test_available_lists_the_registry_sorted_and_unknown_names_are_errors(make_e
 def test_every_model_tops_out_at_one_metre_per_step(make_env, name):
     env = make_env(1, dynamics=name)
     np.testing.assert_allclose(env.physics.dynamics.top_speed, (2.5, 2.5, 1.0))
-    np.testing.assert_allclose(env.task.max_step, (1.0, 1.0, 0.4))
+    np.testing.assert_allclose(env.task.step_length, (1.0, 1.0, 0.4))
 
 
 @pytest.mark.parametrize("name", available())

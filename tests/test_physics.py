@@ -72,7 +72,7 @@ def test_full_command_moves_more_than_threshold_per_step(make_env):
     # Steady state: between the paper's 0.75-unit movement threshold and 1.5 m per step.
     steady = np.array(steps[-3:])
     assert 0.75 < steady.min() and steady.max() < 1.5, steady
-    assert env.task.max_step[0] == pytest.approx(1.0)  # 2.5 m/s × 0.4 s
+    assert env.task.step_length[0] == pytest.approx(1.0)  # 2.5 m/s × 0.4 s
     # Altitude holds while cruising (the controller tracks vz = 0).
     assert np.abs(env.physics.drone_positions()[:, 2] - 3.0).max() < 0.3
     # A zero command from full speed: below 0.1 m per step within two steps, under 1 m in all.
@@ -232,6 +232,6 @@ def test_dynamics_params_override_the_plug_in(make_env):
     env = make_env(1, seed=0, dynamics_params={"max_horizontal_speed": 5.0, "velocity_gain": 3.0})
     assert env.physics.dynamics.max_horizontal_speed == 5.0
     assert env.physics.dynamics.params.gains.velocity_gain == 3.0
-    np.testing.assert_allclose(env.task.max_step[:2], 2.0)  # 5 m/s × 0.4 s
+    np.testing.assert_allclose(env.task.step_length[:2], 2.0)  # 5 m/s × 0.4 s
     with pytest.raises(ValueError, match="bogus.*max_tilt_deg"):
         make_env(1, dynamics_params={"bogus": 1.0})

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import fly
+from uavfire.observation import decode, encode
 from uavfire.reward import (
     COMPONENTS,
     TERMS,
@@ -279,27 +280,25 @@ FAST = {
 
 
 def _velocity_obs(env, position, velocity, fire=None):
-    """One drone's observation with the velocity entries set (layout of uavfire.observation)."""
-    obs = np.zeros((1, env.observation_size))
-    obs[0, 0:3] = np.asarray(position) / (20, 10, 10)
-    if fire is not None:
-        obs[0, 7:10] = (fire[0] / 20, fire[1] / 10, 0.5)
-    top_speed = env.task.max_step / env.reward_predictor.control_period
-    obs[0, -3:] = (np.asarray(velocity) / top_speed + 1) / 2
-    return obs
+    """One drone's observation with its velocity, through the layout's encoder."""
+    position = np.asarray([position], dtype=np.float64)
+    fires = np.zeros((1, 0, 3)) if fire is None else np.array([[[fire[0], fire[1], 5.0]]])
+    spec = env.observation_spec
+    return encode(spec, position, np.zeros(1), position, fires, np.asarray([velocity], dtype=np.float64))
 
 
 def test_predictor_models_the_velocity_lag_when_velocity_is_observed(make_env):
     env = make_env(1, observe_velocity=True, **FAST)
     predictor = env.reward_predictor
     obs = _velocity_obs(env, (10.0, 5.0, 5.0), (0.0, 0.0, 0.0))
-    step, velocity = predictor._motion(obs, np.array([[1.0, 0.0, 0.0]]))
+    step, velocity = predictor._motion(decode(env.observation_spec, obs), np.array([[1.0, 0.0, 0.0]]))
     # From rest a full command gains (10 m/s)(1 − e^(−0.1/0.5)) = 1.81 m/s, capped by the
     # tilt limit at 6.87 m/s² × 0.1 s = 0.687 m/s; the step covers half of that speed.
     assert velocity[0, 0] == pytest.approx(0.687, abs=1e-3)
     assert step[0, 0] == pytest.approx(0.5 * 0.687 * 0.1, abs=1e-4)
     kinematic = make_env(1, **FAST).reward_predictor
-    assert kinematic._motion(obs[:, :58], np.array([[1.0, 0.0, 0.0]]))[0][0, 0] == pytest.approx(1.0)
+    seen = decode(kinematic.spec, obs[:, :58])
+    assert kinematic._motion(seen, np.array([[1.0, 0.0, 0.0]]))[0][0, 0] == pytest.approx(1.0)
 
 
 def test_predictor_prefers_braking_when_a_wall_is_near(make_env):

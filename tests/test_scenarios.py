@@ -1,4 +1,4 @@
-"""Each scenario's layout is what DESIGN.md's table says; resets are seeded."""
+"""Each scenario's layout is what the README's scenario table says; resets are seeded."""
 
 import numpy as np
 import pytest

@@ -195,3 +195,25 @@ def test_checkpoint_loads_as_a_team_policy(tiny_run: Path):
                 obs, _ = env.reset()
     with pytest.raises(FileNotFoundError):
         load_team_policy(tiny_run / "no-such-model.zip")
+
+
+def test_a_model_carries_its_observation_spec_and_refuses_another(tiny_run: Path, tmp_path: Path):
+    import shutil
+
+    from uavfire.env import FireTeamEnv
+    from uavfire.training.model_files import load_team_policy, read_observation_spec
+
+    alone = tmp_path / "elsewhere" / "model.zip"
+    alone.parent.mkdir()
+    shutil.copy2(latest_checkpoint(tiny_run) / "model.zip", alone)
+    spec = read_observation_spec(alone)
+    trained = FireTeamEnv(6, max_steps=15, observe_velocity=True, crash_probability=0.0)
+    assert spec == trained.observation_spec
+    policy = load_team_policy(alone, 6)
+    assert policy.observation_spec == spec
+    with pytest.raises(ValueError) as error:
+        load_team_policy(alone, 6, env_overrides={"observe_velocity": True, "fire_radius": 0.5})
+    message = str(error.value)
+    assert "\n" not in message and "fire_radius: 2.5 vs 0.5" in message and str(alone) in message
+    with pytest.raises(ValueError, match="observe_velocity: True vs False"):
+        load_team_policy(alone, 6, env_overrides={})

@@ -2,7 +2,8 @@
 
 Each maps a team's observations (N, 58) to actions (N, 3), like a trained policy, and
 reads only what a drone observes (its position, the known fires); geometry a drone
-cannot observe — the fire radius, the speed scale — comes from the env at construction.
+cannot observe — the fire radius, the speed scale — comes from the env's observation spec
+(``uavfire.observation.ObservationSpec``) and its dynamics plug-in at construction.
 ``make_baseline(name, env)`` builds one for a ``FireTeamEnv``.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavfire import observation as obs_layout
+from uavfire.observation import decode
 
 BASELINES = ("random", "lawnmower", "orbit")
 
@@ -30,11 +31,12 @@ class RandomPolicy:
 
 class _Geometry:
     def __init__(self, env) -> None:
-        self.arena = env.physics.arena_size.copy()
-        self.max_step = env.task.max_step.copy()  # metres per step at full command
-        self.fire_radius = float(env.task.fires.radius)
-        self.box_half = float(env.task.box_half)
-        self.optimal = env.reward_config.optimal_distance
+        self.spec = spec = env.observation_spec
+        self.arena = np.asarray(spec.arena_size, dtype=np.float64)
+        self.step_length = spec.step_length  # metres per step at full command
+        self.fire_radius = spec.fire_radius
+        self.box_half = spec.box_half_extent
+        self.optimal = spec.optimal_distance
         self.altitude = env.scenario.spawn_altitude
         self.dynamics = env.physics.dynamics
         self.speed_scale = self.dynamics.top_speed
@@ -101,8 +103,8 @@ class LawnmowerPolicy(_Geometry):
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         actions = np.zeros((len(observations), 3))
-        for drone, obs in enumerate(observations):
-            position = obs[obs_layout.OWN_POSITION] * self.arena
+        seen = decode(self.spec, observations)
+        for drone, position in enumerate(seen.position):
             route = self.routes[drone]
             target = route[self.waypoint[drone] % len(route)]
             if np.linalg.norm(target[:2] - position[:2]) < 0.5:
@@ -127,10 +129,9 @@ class OrbitPolicy(_Geometry):
         actions = np.zeros((len(observations), 3))
         radius = self.fire_radius + self.box_half + self.optimal  # orbit radius about the axis, m
         orbit_speed = np.sqrt(self.lateral_acceleration * radius)  # m/s that the circle allows
-        for drone, obs in enumerate(observations):
-            position = obs[obs_layout.OWN_POSITION] * self.arena
-            fire = obs[obs_layout.NEAREST_FIRE] * self.arena
-            if not np.any(obs[obs_layout.NEAREST_FIRE]):
+        seen = decode(self.spec, observations)
+        for drone, (position, fire) in enumerate(zip(seen.position, seen.nearest_fire)):
+            if not seen.fire_known[drone]:
                 target = np.array([self.arena[0] / 2, position[1], self.altitude])
                 actions[drone] = self.command_towards(position, target)
                 continue

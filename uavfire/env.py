@@ -88,7 +88,7 @@ from pettingzoo import ParallelEnv
 from uavfire import observation as obs_layout
 from uavfire.dynamics import load_dynamics
 from uavfire.reward import RewardConfig, reward_fields
-from uavfire.scenarios import get_scenario, scenario_fields
+from uavfire.scenarios import Scenario, get_scenario, scenario_fields
 from uavfire.scene import ArenaPhysics, SceneSpec
 from uavfire.task import FireMonitoringTask, TaskConfig, task_fields
 
@@ -113,8 +113,23 @@ def split_overrides(overrides: dict[str, Any]) -> tuple[dict, dict, dict]:
             unknown.append(name)
     if unknown:
         allowed = sorted(scenario_fields() + task_fields() + reward_fields())
-        raise TypeError(f"unknown override(s) {sorted(unknown)}; allowed: {allowed}")
+        raise TypeError(f"unknown override(s) {sorted(unknown, key=str)}; allowed: {allowed}")
     return scenario, task, reward
+
+
+def build_configs(scenario: int, overrides: dict[str, Any]) -> tuple[Scenario, TaskConfig, RewardConfig]:
+    """The scenario, task and reward settings of ``scenario`` under flat ``overrides``, each
+    value checked where its field is declared; nothing is simulated.  Unknown names raise
+    ``TypeError``, bad values ``ValueError``."""
+    scenario_overrides, task_overrides, reward_overrides = split_overrides(overrides)
+    layout = get_scenario(scenario).with_overrides(**scenario_overrides)
+    config = TaskConfig(**task_overrides)
+    reward = RewardConfig(**reward_overrides)
+    fires = layout.fires_at_reset()
+    if fires is not None and fires > config.fire_pool_size:
+        pool = config.fire_pool_size
+        raise ValueError(f"the layout lights {fires} fires at reset, more than fire_pool_size {pool}")
+    return layout, config, reward
 
 
 class FireTeamEnv:
@@ -136,10 +151,7 @@ class FireTeamEnv:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if isinstance(num_drones, bool) or not isinstance(num_drones, (int, np.integer)):
             raise ValueError(f"num_drones must be an int in 1..16, got {num_drones!r}")
-        scenario_overrides, task_overrides, reward_overrides = split_overrides(overrides)
-        self.scenario = base.with_overrides(**scenario_overrides)
-        self.config = TaskConfig(**task_overrides)
-        self.reward_config = RewardConfig(**reward_overrides)
+        self.scenario, self.config, self.reward_config = build_configs(base.number, overrides)
         self.num_drones = int(num_drones)
         self.render_mode = render_mode
         self.overrides = dict(overrides)
@@ -152,9 +164,7 @@ class FireTeamEnv:
         dynamics = load_dynamics(self.config.dynamics, self.config.dynamics_params, self.config.drone_xml)
         self.physics = ArenaPhysics(spec, dynamics)
         self.task = FireMonitoringTask(self.scenario, self.config, self.reward_config, self.physics)
-        self.observation_size = obs_layout.observation_size(
-            self.config.max_visible_fires, self.config.observe_velocity
-        )
+        self.observation_size = self.task.spec.size
         self._rng = np.random.default_rng(seed)
         self._renderer = None
         self._needs_reset = True
@@ -178,15 +188,15 @@ class FireTeamEnv:
         touched_fire, touched_boundary = self.physics.advance(
             setpoints, self.task.n_substeps, self.task.fence
         )
-        self.task.after_step(self.physics, touched_fire, touched_boundary, self._rng)
+        outcome = self.task.after_step(self.physics, touched_fire, touched_boundary, self._rng)
         obs = self.task.get_observation(self.physics)
-        rewards, terms = self.task.get_reward()
-        terminated = self.task.get_termination() is not None
+        terminated = outcome.crash is not None
         truncated = not terminated and self.task.step_count >= self.config.max_steps
         self._needs_reset = terminated or truncated
         if self._renderer is not None:
             self._renderer.record()
-        return obs, rewards.copy(), terminated, truncated, self._infos(self.task.last_distance, terms)
+        infos = self._infos(outcome.distance_to_fire, outcome.terms)
+        return obs, outcome.rewards.copy(), terminated, truncated, infos
 
     def _infos(self, distance: np.ndarray, terms: dict[str, np.ndarray]) -> list[dict]:
         task = self.task
@@ -226,6 +236,11 @@ class FireTeamEnv:
     def reward_predictor(self):
         """APE2's immediate-reward predictor: ``(obs (B, D), actions (B, 3)) → (B,)``."""
         return self.task.predictor
+
+    @property
+    def observation_spec(self) -> obs_layout.ObservationSpec:
+        """What this env's observations mean (``uavfire.observation``); saved in model files."""
+        return self.task.spec
 
     def state_dict(self) -> dict:
         """What a checkpoint must keep: the reward normaliser and the curriculum level."""
@@ -285,6 +300,13 @@ class FireParallelEnv(ParallelEnv):
         return self._per_agent(obs), self._per_agent(infos)
 
     def step(self, actions: dict[str, np.ndarray]):
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict of agent name to action, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise ValueError(f"actions for unknown agent(s) {unknown}; the agents are {self.possible_agents}")
+        if not self.agents:
+            raise RuntimeError("no live agents: call reset() before step(), and again after an episode ends")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions missing for agents {missing}")

@@ -44,7 +44,7 @@ class FireField:
         keep_clear: np.ndarray,
         clearance: float,
     ) -> int:
-        """One step of the spreading rule (DESIGN.md, scenario 2).  Returns fires ignited.
+        """One step of the spreading rule (scenario 2).  Returns fires ignited.
 
         Each lit fire, with ``spread_probability``, proposes a new centre uniform in
         the disk of ``spread_radius`` around itself.  The proposal is kept only if it

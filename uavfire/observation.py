@@ -1,4 +1,4 @@
-"""The per-drone observation layout (paper, "Environment"; DESIGN.md).
+"""The observation contract: what each of a drone's numbers means, and the spec that fixes it.
 
 =========  =====  ============================================================
 index      size   entry (positions are divided by the arena size: in [0, 1])
@@ -10,14 +10,31 @@ index      size   entry (positions are divided by the arena size: in [0, 1])
 10–57      4×12   known fires, nearest first: x, y, z (fire centre), known flag
 =========  =====  ============================================================
 
-Fires seen by any drone are known to every drone (information sharing).
+Fires seen by any drone are known to every drone (information sharing).  The known flag of
+the first slot (index 13) says whether a fire is known at all: :func:`decode` reads it, not
+the zeros of entries 7–9.
 
 With ``observe_velocity=True`` (an extension, off by default: the paper's drones have no
 inertia, ours do) three entries follow: own velocity / top speed, mapped to [0, 1] by
 (v / v_max + 1) / 2.
+
+:class:`ObservationSpec` holds every number needed to turn these floats back into metres and
+to predict what an action does (arena, fire and box sizes, top speeds, control period,
+velocity lag and acceleration limits, d*, the safety margin per curriculum level).  The task
+builds it; every model file stores the spec of the env it was trained in, and a model whose
+spec differs from the env it is asked to act in is refused (``ObservationSpec.differences``).
+:func:`encode` (the task) and :func:`decode` (the APE2 predictor and heuristics, the baselines)
+are the only two places that know the layout.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 OWN_POSITION = slice(0, 3)
 FIRE_BELOW = 3
@@ -25,12 +42,184 @@ TEAMMATE_POSITION = slice(4, 7)
 NEAREST_FIRE = slice(7, 10)
 BASE_SIZE = 10
 FIRE_SLOT_SIZE = 4
-
-
+FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
+CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
 
 
 def observation_size(max_visible_fires: int, observe_velocity: bool = False) -> int:
     """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12),
     plus 3 with ``observe_velocity``."""
     return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + (VELOCITY_SIZE if observe_velocity else 0)
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """Everything that gives a team's observations their meaning (lengths in m, times in s)."""
+
+    arena_size: tuple[float, float, float]
+    fire_radius: float
+    fire_height: float
+    box_half_extent: float
+    """Half the side of a drone's collision cube."""
+    top_speed: tuple[float, float, float]
+    """m/s a full command asks for along x, y, z."""
+    control_period: float
+    velocity_lag: float
+    """Time constant of the velocity loop."""
+    max_horizontal_acceleration: float
+    max_vertical_acceleration: float
+    optimal_distance: float
+    """d*: the patrol distance from a fire's surface the reward pays for."""
+    safety_margins: tuple[float, ...]
+    """The safety margin at each curriculum level 1…5."""
+    max_visible_fires: int
+    observe_velocity: bool
+    geofence: bool
+    """The controller fences the arena's faces (only fires can be overrun)."""
+
+    @property
+    def size(self) -> int:
+        return observation_size(self.max_visible_fires, self.observe_velocity)
+
+    @property
+    def step_length(self) -> np.ndarray:
+        """(3,) metres a full command moves per control step."""
+        return np.asarray(self.top_speed, dtype=np.float64) * self.control_period
+
+    def safety_margin(self, level: int) -> float:
+        return self.safety_margins[CURRICULUM_LEVELS.index(level)]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON data."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in dataclasses.fields(self)
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ObservationSpec:
+        """The spec of :meth:`to_dict`'s data; anything else is ``ValueError``."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        if not isinstance(data, dict) or sorted(data) != sorted(names):
+            keys = sorted(data) if isinstance(data, dict) else type(data).__name__
+            raise ValueError(f"an observation spec needs exactly the keys {names}, got {keys}")
+        values: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            value = data[f.name]
+            if f.type.startswith("tuple"):
+                if not isinstance(value, list) or not all(_is_number(v) for v in value):
+                    raise ValueError(f"observation spec: {f.name} must be a list of numbers, got {value!r}")
+                value = tuple(float(v) for v in value)
+            elif f.type == "bool":
+                if not isinstance(value, bool):
+                    raise ValueError(f"observation spec: {f.name} must be true or false, got {value!r}")
+            elif f.type == "int":
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise ValueError(f"observation spec: {f.name} must be an integer, got {value!r}")
+            elif not _is_number(value):
+                raise ValueError(f"observation spec: {f.name} must be a number, got {value!r}")
+            else:
+                value = float(value)
+            values[f.name] = value
+        return cls(**values)
+
+    def differences(self, other: ObservationSpec, rel: float = 1e-9) -> list[str]:
+        """``"name: mine vs other"`` for each field that differs (numbers to ``rel``)."""
+        found = []
+        for f in dataclasses.fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if not _same(mine, theirs, rel):
+                found.append(f"{f.name}: {mine} vs {theirs}")
+        return found
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _same(a: Any, b: Any, rel: float) -> bool:
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y, rel) for x, y in zip(a, b))
+    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, int) and isinstance(b, int):
+        return a == b
+    return math.isclose(a, b, rel_tol=rel, abs_tol=1e-12)
+
+
+@dataclass
+class DecodedObservation:
+    """A batch of observations in metres (B rows)."""
+
+    position: np.ndarray
+    """(B, 3) own position."""
+    fire_below: np.ndarray
+    """(B,) bool."""
+    teammate: np.ndarray
+    """(B, 3) nearest teammate's position."""
+    fire_known: np.ndarray
+    """(B,) bool: the team knows at least one lit fire."""
+    nearest_fire: np.ndarray
+    """(B, 3) centre of the nearest known fire (meaningless where ``fire_known`` is False)."""
+    fires: np.ndarray
+    """(B, K, 3) known fire centres, nearest first."""
+    fires_known: np.ndarray
+    """(B, K) bool: which slots hold a fire."""
+    velocity: np.ndarray | None
+    """(B, 3) own velocity in m/s (None without ``observe_velocity``)."""
+
+
+def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservation:
+    """Observations (B, ``spec.size``) → metres.  Extra trailing columns are ignored."""
+    obs = np.asarray(observations, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] < spec.size:
+        raise ValueError(f"observations must be (B, {spec.size}) for this spec, got shape {obs.shape}")
+    arena = np.asarray(spec.arena_size, dtype=np.float64)
+    k = spec.max_visible_fires
+    slots = obs[:, BASE_SIZE : BASE_SIZE + FIRE_SLOT_SIZE * k].reshape(len(obs), k, FIRE_SLOT_SIZE)
+    velocity = None
+    if spec.observe_velocity:
+        start = BASE_SIZE + FIRE_SLOT_SIZE * k
+        top_speed = spec.step_length / spec.control_period
+        velocity = (obs[:, start : start + VELOCITY_SIZE] * 2.0 - 1.0) * top_speed
+    return DecodedObservation(
+        position=obs[:, OWN_POSITION] * arena,
+        fire_below=obs[:, FIRE_BELOW] > 0.5,
+        teammate=obs[:, TEAMMATE_POSITION] * arena,
+        fire_known=obs[:, FIRST_FIRE_KNOWN] > 0.5,
+        nearest_fire=obs[:, NEAREST_FIRE] * arena,
+        fires=slots[:, :, :3] * arena,
+        fires_known=slots[:, :, 3] > 0.5,
+        velocity=velocity,
+    )
+
+
+def encode(
+    spec: ObservationSpec,
+    positions: np.ndarray,
+    fire_below: np.ndarray,
+    teammates: np.ndarray,
+    fires: np.ndarray,
+    velocities: np.ndarray | None = None,
+) -> np.ndarray:
+    """The team's observations (N, ``spec.size``) float32 from, per drone: its position (N, 3),
+    fire-below flag (N,), nearest teammate's position (N, 3), the known fires' centres nearest
+    first (N, k, 3) with k ≤ ``max_visible_fires`` (k = 0: none known) and, with
+    ``observe_velocity``, its velocity (N, 3) m/s.  Positions are clipped into the arena."""
+    arena = np.asarray(spec.arena_size, dtype=np.float64)
+    n = len(positions)
+    obs = np.zeros((n, spec.size), dtype=np.float64)
+    obs[:, OWN_POSITION] = np.clip(positions / arena, 0.0, 1.0)
+    obs[:, FIRE_BELOW] = fire_below
+    obs[:, TEAMMATE_POSITION] = np.clip(teammates / arena, 0.0, 1.0)
+    known = fires.shape[1] if fires.ndim == 3 else 0
+    if known:
+        scaled = fires / arena
+        obs[:, NEAREST_FIRE] = scaled[:, 0]
+        block = np.concatenate([scaled, np.ones((n, known, 1))], axis=2)
+        obs[:, BASE_SIZE : BASE_SIZE + FIRE_SLOT_SIZE * known] = block.reshape(n, -1)
+    if spec.observe_velocity:
+        if velocities is None:
+            raise ValueError("this spec observes velocity: pass velocities")
+        top_speed = np.asarray(spec.top_speed, dtype=np.float64)
+        obs[:, -VELOCITY_SIZE:] = np.clip((velocities / top_speed + 1.0) / 2.0, 0.0, 1.0)
+    return obs.astype(np.float32)

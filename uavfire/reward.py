@@ -40,8 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavfire import observation as obs_layout
 from uavfire.dynamics.base import velocity_setpoints
+from uavfire.observation import DecodedObservation, ObservationSpec, decode
+from uavfire.validation import NON_NEGATIVE, POSITIVE, PROBABILITY, Flag, Integer, Number, check_fields
 
 COMPONENTS = (
     "proximity",
@@ -124,15 +125,48 @@ class RewardConfig:
     """Ablation: components (any of ``COMPONENTS``) switched off."""
 
     def __post_init__(self) -> None:
-        disabled = tuple(self.disabled_rewards)
-        object.__setattr__(self, "disabled_rewards", disabled)
-        unknown = [name for name in disabled if name not in COMPONENTS]
+        disabled = self.disabled_rewards
+        if isinstance(disabled, str) or not isinstance(disabled, (list, tuple)):
+            raise ValueError(
+                f"disabled_rewards must be a list of reward components such as ['exploration'], "
+                f"got {disabled!r}; valid: {list(COMPONENTS)}"
+            )
+        unknown = [name for name in disabled if not isinstance(name, str) or name not in COMPONENTS]
         if unknown:
             raise ValueError(f"unknown reward component(s) {unknown}; valid: {list(COMPONENTS)}")
-        if self.proximity_sigma <= 0 or self.cell_size <= 0 or self.edge_margin <= 0:
-            raise ValueError("proximity_sigma, cell_size and edge_margin must be > 0")
-        if not 0 < self.energy_ema <= 1:
-            raise ValueError(f"energy_ema must lie in (0, 1], got {self.energy_ema}")
+        object.__setattr__(self, "disabled_rewards", tuple(disabled))
+        weights = (
+            "proximity_weight",
+            "exploration_weight",
+            "energy_weight",
+            "danger_penalty",
+            "edge_penalty",
+            "movement_bonus",
+            "stationary_penalty",
+            "discovery_bonus",
+            "lateral_bonus",
+            "optimal_bonus",
+            "collision_penalty",
+        )
+        rules = {name: NON_NEGATIVE for name in weights}  # the formula gives each its sign
+        rules.update(
+            {
+                "optimal_distance": NON_NEGATIVE,
+                "proximity_sigma": POSITIVE,
+                "base_margin": NON_NEGATIVE,
+                "curriculum_step": NON_NEGATIVE,
+                "normalize_after": Integer(0),
+                "normalize_center": Flag(),
+                "regeneration_rate": PROBABILITY,
+                "cell_size": Number(0.05, 10.0),  # the 20 x 10 m floor in 80,000 cells at most
+                "energy_ema": Number(0.0, 1.0, low_open=True),
+                "edge_margin": Number(0.0, 5.0, low_open=True),
+                "movement_threshold": NON_NEGATIVE,
+                "lateral_range": NON_NEGATIVE,
+                "optimal_tolerance": NON_NEGATIVE,
+            }
+        )
+        check_fields(self, rules)
 
     def enabled(self, name: str) -> bool:
         return name not in self.disabled_rewards
@@ -352,32 +386,36 @@ class ImmediateRewardPredictor:
       or an arena face (a real quadrotor needs metres to brake: a one-step kinematic
       look-ahead picks a dash at the fire that overshoots into it);
     * otherwise (the paper's 58 entries) it is kinematic: full command moves
-      ``max_step`` per step.
+      ``step_length`` per step.
     """
 
     config: RewardConfig
-    arena_size: np.ndarray
-    max_step: np.ndarray  # (3,) metres per step at full command, per axis
-    fire_radius: float
-    box_half_extent: float
+    spec: ObservationSpec
     safety_margin: float
-    control_period: float = 0.1  # s
-    velocity_lag: float = 0.5  # s, 1 / velocity-loop gain
-    max_acceleration: float = 6.9  # m/s², horizontal (tilt-limited)
-    max_vertical_acceleration: float = 4.0  # m/s²
-    observe_velocity: bool = False
-    geofence: bool = False
-    """The controller fences the arena's faces: only fires can be overrun."""
+    """m, at the env's current curriculum level (the task updates it)."""
+
+    def __post_init__(self) -> None:
+        spec = self.spec
+        self.arena_size = np.asarray(spec.arena_size, dtype=np.float64)
+        self.step_length = spec.step_length  # (3,) metres per step at full command, per axis
+        self.fire_radius = spec.fire_radius
+        self.box_half_extent = spec.box_half_extent
+        self.control_period = spec.control_period  # s
+        self.velocity_lag = spec.velocity_lag  # s, 1 / velocity-loop gain
+        self.max_acceleration = spec.max_horizontal_acceleration  # m/s², tilt-limited
+        self.max_vertical_acceleration = spec.max_vertical_acceleration  # m/s²
+        self.observe_velocity = spec.observe_velocity
+        self.geofence = spec.geofence  # the controller fences the faces: only fires can be overrun
 
     STOP_MARGIN = 0.25  # m: the lag model is approximate; keep a box-width's quarter spare
 
-    def _motion(self, observations: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _motion(self, seen: DecodedObservation, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted displacement (B, 3) over the step and velocity (B, 3) at its end."""
-        top_speed = self.max_step / self.control_period
+        top_speed = self.step_length / self.control_period
         command = velocity_setpoints(actions, top_speed)
-        if not self.observe_velocity:
+        if seen.velocity is None:
             return command * self.control_period, command
-        velocity = (observations[:, -obs_layout.VELOCITY_SIZE :] * 2.0 - 1.0) * top_speed
+        velocity = seen.velocity
         change = (command - velocity) * (1.0 - np.exp(-self.control_period / self.velocity_lag))
         limit = self.max_acceleration * self.control_period
         norm = np.linalg.norm(change[:, :2], axis=1, keepdims=True)
@@ -395,20 +433,19 @@ class ImmediateRewardPredictor:
 
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         c = self.config
-        observations = np.asarray(observations, dtype=np.float64)
+        seen = decode(self.spec, observations)
         actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        position = observations[:, obs_layout.OWN_POSITION] * self.arena_size
-        step, velocity = self._motion(observations, actions)
-        after = position + step
-        fire = observations[:, obs_layout.NEAREST_FIRE] * self.arena_size
-        known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
+        step, velocity = self._motion(seen, actions)
+        after = seen.position + step
+        fire = seen.nearest_fire
+        known = seen.fire_known
         offset = np.maximum(np.abs(after[:, :2] - fire[:, :2]) - self.box_half_extent, 0.0)
         distance = np.where(known, np.linalg.norm(offset, axis=1) - self.fire_radius, np.inf)
         prox = proximity_shape(
             distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
         )
         moved = np.linalg.norm(step, axis=1)
-        score = np.zeros(len(observations))
+        score = np.zeros(len(after))
         if c.enabled("proximity"):
             score += c.proximity_weight * prox
         if c.enabled("optimal"):

@@ -4,8 +4,8 @@ Nothing else in the package knows scenario numbers: every layout, spawn rule and
 stochastic event of a scenario is a field here, and every field is an override
 (``uavfire.parallel_env(5, crash_probability=0.01)``).
 
-Paper, section "Scenario Design"; interpretations where the paper is loose are the
-ones of DESIGN.md ("Scenarios").
+Paper, section "Scenario Design"; where the paper is loose, the interpretation is stated
+on the field and in the README's scenario table.
 """
 
 from __future__ import annotations
@@ -15,8 +15,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavfire.validation import (
+    NON_NEGATIVE,
+    POSITIVE,
+    PROBABILITY,
+    Choice,
+    Integer,
+    ListOf,
+    Number,
+    check_fields,
+)
+
 ARENA_SIZE = (20.0, 10.0, 10.0)  # x, y, z extent in metres (paper: 20 x 10 x 10 units)
 LAYOUTS = ("centre", "line", "random", "wall")
+LAYOUT_FIELDS = {
+    "centre": (),
+    "line": ("num_fires", "line_y"),
+    "random": ("num_fires", "min_fire_separation", "spawn_clearance"),
+    "wall": ("wall_x", "wall_spacing"),
+}
+"""The fields each layout reads; overriding another layout's field is an error (it would
+do nothing: ``num_fires`` on scenario 2, whose one fire starts at the centre)."""
+MAX_FIRES = 1024
+"""Most fires a layout may ask for (each needs a slot of the task's ``fire_pool_size``)."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +74,7 @@ class Scenario:
     spread_min_separation: float = 1.5
     """A new fire is kept only this far from every fire (paper: 1.5 units)."""
     crash_probability: float = 0.0
-    """Per step, per drone: chance of a random crash (scenario 5, DESIGN: 0.0006)."""
+    """Per step, per drone: chance of a random crash (scenario 5: 0.0006)."""
     spawn_x: tuple[float, float] = (2.0, 18.0)
     """x of the left and the right spawn side."""
     spawn_y_left: tuple[float, float] = (0.0, 10.0)
@@ -66,22 +87,46 @@ class Scenario:
     """Seeded horizontal jitter of each spawn point: a uniform draw in a disk of this radius."""
 
     def __post_init__(self) -> None:
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
-        for name in ("spread_probability", "crash_probability"):
+        width, depth, height = ARENA_SIZE
+        for name in ("spawn_x", "spawn_y_left", "spawn_y_right"):
             value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must lie in [0, 1], got {value}")
-        positive = ("fire_radius", "fire_height", "wall_spacing", "spread_radius")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.num_fires < 0:
-            raise ValueError(f"num_fires must be >= 0, got {self.num_fires}")
-        if self.spawn_jitter < 0:
-            raise ValueError(f"spawn_jitter must be >= 0, got {self.spawn_jitter}")
-        if not 0.5 < self.spawn_altitude < ARENA_SIZE[2] - 0.5:
-            raise ValueError(f"spawn_altitude must lie in (0.5, 9.5), got {self.spawn_altitude}")
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))  # YAML gives lists
+        check_fields(
+            self,
+            {
+                "layout": Choice(LAYOUTS),
+                "fire_radius": Number(0.0, min(width, depth) / 2, low_open=True),
+                "fire_height": Number(0.0, height, low_open=True),
+                "num_fires": Integer(1, MAX_FIRES),
+                "line_y": Number(0.0, depth),
+                "min_fire_separation": NON_NEGATIVE,
+                "spawn_clearance": NON_NEGATIVE,
+                "wall_x": Number(0.0, width),
+                "wall_spacing": Number(depth / MAX_FIRES, depth),
+                "spread_probability": PROBABILITY,
+                "spread_radius": POSITIVE,
+                "spread_min_separation": NON_NEGATIVE,
+                "crash_probability": PROBABILITY,
+                "spawn_x": ListOf(Number(0.0, width), length=2),
+                "spawn_y_left": ListOf(Number(0.0, depth), length=2),
+                "spawn_y_right": ListOf(Number(0.0, depth), length=2),
+                "spawn_altitude": Number(0.5, height - 0.5, low_open=True, high_open=True),
+                "spawn_jitter": Number(0.0, 5.0),
+            },
+        )
+        for name in ("spawn_y_left", "spawn_y_right"):
+            low, high = getattr(self, name)
+            if low > high:
+                raise ValueError(f"{name} must be a band (low, high) with low <= high, got {(low, high)}")
+
+    def fires_at_reset(self) -> int | None:
+        """How many fires the layout lights at reset (None: it depends on the draw)."""
+        if self.layout == "centre":
+            return 1
+        if self.layout == "wall":
+            return int(np.floor(ARENA_SIZE[1] / self.wall_spacing))
+        return self.num_fires
 
     # ----------------------------------------------------------------- spawns
     def spawn_points(self, num_drones: int) -> np.ndarray:
@@ -150,7 +195,22 @@ class Scenario:
         unknown = sorted(set(overrides) - set(scenario_fields()))
         if unknown:
             raise TypeError(f"unknown scenario field(s) {unknown}; allowed: {scenario_fields()}")
-        return dataclasses.replace(self, **overrides)
+        result = dataclasses.replace(self, **overrides)
+        unused = sorted(
+            name
+            for name in overrides
+            if any(name in fields for fields in LAYOUT_FIELDS.values())
+            and name not in LAYOUT_FIELDS[result.layout]
+            and overrides[name] != getattr(self, name)
+        )
+        if unused:
+            users = sorted(layout for layout, fields in LAYOUT_FIELDS.items() if unused[0] in fields)
+            raise ValueError(
+                f"{unused[0]} does nothing in scenario {self.number} ({self.name}): its layout "
+                f"{result.layout!r} does not read it; it applies to the {' and '.join(users)} "
+                f"layout(s) (scenarios {_scenarios_with(users)})"
+            )
+        return result
 
 
 def scenario_fields() -> tuple[str, ...]:
@@ -173,6 +233,10 @@ SCENARIOS: dict[int, Scenario] = {
     5: Scenario(5, "firewall + random crash", layout="wall", crash_probability=0.0006),
     6: Scenario(6, "central fire", layout="centre", fire_radius=2.5),
 }
+
+
+def _scenarios_with(layouts: list[str]) -> str:
+    return ", ".join(str(number) for number, s in SCENARIOS.items() if s.layout in layouts)
 
 
 def get_scenario(scenario: object) -> Scenario:

@@ -229,15 +229,14 @@ class ArenaPhysics:
         Stops early at the first contact, so a drone never passes through a fire.
         Returns (touched_fire (N,), touched_boundary (N,)).
         """
-        dynamics = self.dynamics
+        model, data, step = self.model, self.data, mujoco.mj_step
+        if fence is not None:
+            fence = np.array(fence, dtype=np.float64)  # (2, 3)
+        control = self.dynamics.controller(data, velocity_setpoints, fence, self.drone_positions)
         for _ in range(n_substeps):
-            if fence is None:
-                dynamics.apply(self.data, velocity_setpoints)
-            else:
-                limited = dynamics.fence(self.drone_positions(), velocity_setpoints, fence[0], fence[1])
-                dynamics.apply(self.data, limited)
-            mujoco.mj_step(self.model, self.data)
-            if self.data.ncon:
+            control()
+            step(model, data)
+            if data.ncon:
                 fire, boundary = self.drone_contacts()
                 if fire.any() or boundary.any():
                     return fire, boundary

@@ -1,6 +1,7 @@
 """Episode logic of the wildfire-monitoring task, in dm_control's shape:
-``initialize_episode``, ``before_step``, ``after_step``, ``get_observation``,
-``get_reward``, ``get_termination``.  The task owns no physics constants: the
+``initialize_episode``, ``before_step``, ``after_step`` (which returns the step's
+:class:`StepOutcome`: rewards, their terms, crash cause, distances) and
+``get_observation``.  The task owns no physics constants: the
 airframe and its controller are the dynamics plug-in's, the layouts the scenario's,
 the reward terms ``reward.py``'s.
 """
@@ -16,12 +17,13 @@ import numpy as np
 from uavfire import observation as obs_layout
 from uavfire.fire import FireField
 from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs
-from uavfire.scenarios import Scenario
+from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
+from uavfire.validation import NON_NEGATIVE, Choice, Flag, Integer, Number, check_fields
 
-CRASH_CAUSES = (None, "fire", "boundary", "random")
-CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
+CURRICULUM_LEVELS = obs_layout.CURRICULUM_LEVELS
 BOUNDS = ("geofence", "solid")
+MAX_EPISODE_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,12 @@ class TaskConfig:
     """Paper: up to 12 fires in the observation."""
     observe_velocity: bool = False
     """Append own velocity (3 entries) to the observation.  Off: the paper's 58 entries."""
+    position_noise: float = 0.0
+    """Standard deviation (m) of Gaussian noise on each drone's own position in its
+    observation (a GNSS-grade estimate is ~0.1–1 m); 0: the true position.  Off by default."""
+    velocity_noise: float = 0.0
+    """Standard deviation (m/s) of Gaussian noise on the observed own velocity
+    (``observe_velocity``); 0: the true velocity.  Off by default."""
     sensor_range: float = 3.0
     """A drone sees a fire whose surface is within this horizontal distance (m)."""
     fire_below_range: float = 1.0
@@ -76,22 +84,51 @@ class TaskConfig:
     """Start level; the trainer raises it every ``episodes_per_level`` episodes."""
 
     def __post_init__(self) -> None:
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
-        if self.control_period <= 0:
-            raise ValueError(f"control_period must be > 0, got {self.control_period}")
-        if self.max_visible_fires < 1:
-            raise ValueError(f"max_visible_fires must be >= 1, got {self.max_visible_fires}")
-        if self.bounds not in BOUNDS:
-            raise ValueError(f"bounds must be one of {BOUNDS}, got {self.bounds!r}")
-        if self.fence_clearance < 0:
-            raise ValueError(f"fence_clearance must be >= 0, got {self.fence_clearance}")
-        if self.curriculum_level not in CURRICULUM_LEVELS:
-            raise ValueError(f"curriculum_level must be one of {CURRICULUM_LEVELS}")
+        check_fields(
+            self,
+            {
+                "max_steps": Integer(1, MAX_EPISODE_STEPS),
+                "control_period": Number(0.0, 10.0, low_open=True),
+                "bounds": Choice(BOUNDS),
+                "view_radius": NON_NEGATIVE,
+                "fence_clearance": Number(0.0, 2.0),
+                "max_visible_fires": Integer(1, MAX_FIRES),
+                "observe_velocity": Flag(),
+                "sensor_range": NON_NEGATIVE,
+                "fire_below_range": NON_NEGATIVE,
+                "fire_pool_size": Integer(1, MAX_FIRES),
+                "spread_drone_clearance": NON_NEGATIVE,
+                "curriculum_level": Integer(min(CURRICULUM_LEVELS), max(CURRICULUM_LEVELS)),
+            },
+        )
+        if not isinstance(self.dynamics, str):
+            raise ValueError(f"dynamics must be a plug-in name such as 'f450', got {self.dynamics!r}")
+        if not isinstance(self.dynamics_params, dict):
+            given = self.dynamics_params
+            raise ValueError(f"dynamics_params must be a mapping of parameter names, got {given!r}")
+        for name in ("position_noise", "velocity_noise"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < np.inf:
+                raise ValueError(f"{name} must be a finite number >= 0 (a standard deviation), got {value!r}")
         if self.drone_xml is not None:
             if not isinstance(self.drone_xml, (str, os.PathLike)) or not str(self.drone_xml):
                 raise ValueError(f"drone_xml must be a file path, got {self.drone_xml!r}")
             object.__setattr__(self, "drone_xml", os.fspath(self.drone_xml))
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one control step produced, per drone (N rows)."""
+
+    rewards: np.ndarray
+    """(N,) reward: the sum of ``terms``."""
+    terms: dict[str, np.ndarray]
+    """Each weighted reward term, (N,)."""
+    crash: str | None
+    """The team's crash cause this step ("fire", "boundary", "random"), or None: the episode
+    terminates when it is set."""
+    distance_to_fire: np.ndarray
+    """(N,) horizontal box-to-surface distance to the nearest lit fire (m)."""
 
 
 def episode_success(truncated: bool, crash: str | None, fires_seen: int) -> bool:
@@ -124,7 +161,7 @@ class FireMonitoringTask:
         dynamics = physics.dynamics
         self.control_period = self.n_substeps * physics.timestep  # s, as simulated
         self.top_speed = dynamics.top_speed  # (3,) m/s at full command
-        self.max_step = self.top_speed * self.control_period
+        self.step_length = self.top_speed * self.control_period
         self.fence = None
         if config.bounds == "geofence":
             inset = self.box_half + config.fence_clearance
@@ -138,20 +175,24 @@ class FireMonitoringTask:
         self.step_count = 0
         self.crash: str | None = None
         self.crashed = np.zeros(self.num_drones, dtype=bool)
-        self.predictor = ImmediateRewardPredictor(
-            reward_config,
-            physics.arena_size.copy(),
-            self.max_step.copy(),
-            scenario.fire_radius,
-            self.box_half,
-            self.safety_margin,
-            control_period=self.control_period,
-            velocity_lag=dynamics.velocity_time_constant,
-            max_acceleration=dynamics.max_horizontal_acceleration,
-            max_vertical_acceleration=dynamics.max_vertical_acceleration,
-            observe_velocity=config.observe_velocity,
+        self.spec = obs_layout.ObservationSpec(
+            arena_size=tuple(float(v) for v in physics.arena_size),
+            fire_radius=float(scenario.fire_radius),
+            fire_height=float(scenario.fire_height),
+            box_half_extent=self.box_half,
+            top_speed=tuple(float(v) for v in self.top_speed),
+            control_period=float(self.control_period),
+            velocity_lag=float(dynamics.velocity_time_constant),
+            max_horizontal_acceleration=float(dynamics.max_horizontal_acceleration),
+            max_vertical_acceleration=float(dynamics.max_vertical_acceleration),
+            optimal_distance=float(reward_config.optimal_distance),
+            safety_margins=tuple(float(reward_config.safety_margin(c)) for c in CURRICULUM_LEVELS),
+            max_visible_fires=int(config.max_visible_fires),
+            observe_velocity=bool(config.observe_velocity),
             geofence=config.bounds == "geofence",
         )
+        self._noise_rng: np.random.Generator | None = None
+        self.predictor = ImmediateRewardPredictor(reward_config, self.spec, self.safety_margin)
 
     # ------------------------------------------------------------ curriculum
     @property
@@ -167,6 +208,9 @@ class FireMonitoringTask:
     # --------------------------------------------------------------- episode
     def initialize_episode(self, physics: ArenaPhysics, rng: np.random.Generator) -> None:
         physics.reset(rng)
+        if self.config.position_noise > 0 or self.config.velocity_noise > 0:
+            # A child stream: the noise draws leave the episode's own random stream untouched.
+            self._noise_rng = rng.spawn(1)[0]
         spawns = self.scenario.draw_spawns(self.num_drones, rng)
         self.fires.ignite_layout(self.scenario.initial_fires(self.num_drones, rng))
         physics.set_drone_states(spawns)
@@ -182,7 +226,6 @@ class FireMonitoringTask:
         self._sense(physics.drone_positions())  # fires in sensor range at spawn are known
         self.viewed[:] = False
         self._view(physics.drone_positions())
-        self.last_terms = {}
 
     def before_step(self, actions: np.ndarray, physics: ArenaPhysics) -> np.ndarray:
         """Validate and clip actions; returns the velocity setpoints (N, 3) in m/s."""
@@ -199,7 +242,8 @@ class FireMonitoringTask:
         touched_fire: np.ndarray,
         touched_boundary: np.ndarray,
         rng: np.random.Generator,
-    ) -> None:
+    ) -> StepOutcome:
+        """Advance the episode's bookkeeping after the physics moved; returns the step's values."""
         self.step_count += 1
         positions = physics.drone_positions()
         size = physics.arena_size
@@ -216,7 +260,7 @@ class FireMonitoringTask:
         if self.fires.spread(self.scenario, rng, positions[:, :2], self.config.spread_drone_clearance):
             physics.set_fires(self.fires.centres, self.fires.lit)
         distance, nearest = self.fire_distances(positions)
-        self._reward, self.last_terms = self.reward.compute(
+        rewards, terms = self.reward.compute(
             StepInputs(
                 positions=positions,
                 previous_positions=self.previous_positions,
@@ -226,12 +270,12 @@ class FireMonitoringTask:
                 discoveries=discoveries,
                 collided=touched_fire | touched_boundary,
                 safety_margin=self.safety_margin,
-                max_step_length=float(self.max_step[0]),
+                max_step_length=float(self.step_length[0]),
                 box_half_extent=self.box_half,
                 arena_size=size,
             )
         )
-        self.last_distance = distance
+        return StepOutcome(rewards=rewards, terms=terms, crash=self.crash, distance_to_fire=distance)
 
     # --------------------------------------------------------------- queries
     def fire_distances(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -255,48 +299,33 @@ class FireMonitoringTask:
         return first.sum(axis=1)
 
     def get_observation(self, physics: ArenaPhysics) -> np.ndarray:
-        """(N, 10 + 4·max_visible_fires) float32, layout in ``uavfire.observation``."""
-        size = physics.arena_size
+        """(N, ``spec.size``) float32, layout in ``uavfire.observation``."""
         positions = physics.drone_positions()
         n = self.num_drones
-        slots = self.config.max_visible_fires
-        obs = np.zeros(
-            (n, obs_layout.observation_size(slots, self.config.observe_velocity)), dtype=np.float64
-        )
-        scaled = np.clip(positions / size, 0.0, 1.0)
-        obs[:, obs_layout.OWN_POSITION] = scaled
         lit_distance = self.fires.surface_distances(positions, self.box_half)
-        obs[:, obs_layout.FIRE_BELOW] = lit_distance.min(axis=1) <= self.config.fire_below_range
+        fire_below = lit_distance.min(axis=1) <= self.config.fire_below_range
+        teammates = positions
         if n > 1:
             between = np.linalg.norm(positions[:, None] - positions[None], axis=2)
             np.fill_diagonal(between, np.inf)
-            obs[:, obs_layout.TEAMMATE_POSITION] = scaled[np.argmin(between, axis=1)]
-        else:
-            obs[:, obs_layout.TEAMMATE_POSITION] = scaled
+            teammates = positions[np.argmin(between, axis=1)]
         known = np.flatnonzero(self.known & self.fires.lit)
+        fires = np.zeros((n, 0, 3))
         if len(known):
             fire_xyz = np.zeros((len(known), 3))
             fire_xyz[:, :2] = self.fires.centres[known]
             fire_xyz[:, 2] = self.scenario.fire_height / 2
-            fire_scaled = fire_xyz / size
-            order = np.argsort(lit_distance[:, known], axis=1, kind="stable")[:, :slots]
-            for drone in range(n):
-                chosen = fire_scaled[order[drone]]
-                obs[drone, obs_layout.NEAREST_FIRE] = chosen[0]
-                block = np.concatenate([chosen, np.ones((len(chosen), 1))], axis=1)
-                start = obs_layout.BASE_SIZE
-                obs[drone, start : start + block.size] = block.ravel()
-        if self.config.observe_velocity:
-            velocity = physics.drone_velocities() / self.top_speed
-            obs[:, -obs_layout.VELOCITY_SIZE :] = np.clip((velocity + 1.0) / 2.0, 0.0, 1.0)
-        return obs.astype(np.float32)
-
-    def get_reward(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        return self._reward, self.last_terms
-
-    def get_termination(self) -> str | None:
-        """The team's crash cause this step, or None."""
-        return self.crash
+            order = np.argsort(lit_distance[:, known], axis=1, kind="stable")
+            fires = fire_xyz[order[:, : self.config.max_visible_fires]]
+        velocities = physics.drone_velocities() if self.config.observe_velocity else None
+        observed = positions
+        noise, c = self._noise_rng, self.config
+        if noise is not None:
+            if c.position_noise > 0:
+                observed = positions + noise.normal(0.0, c.position_noise, positions.shape)
+            if velocities is not None and c.velocity_noise > 0:
+                velocities = velocities + noise.normal(0.0, c.velocity_noise, velocities.shape)
+        return obs_layout.encode(self.spec, observed, fire_below, teammates, fires, velocities)
 
     @property
     def fires_seen(self) -> int:

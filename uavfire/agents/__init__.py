@@ -2,7 +2,7 @@
 
 from uavfire.agents.ape2 import APE2TD3, APE2Policy, APE2Settings, candidate_predictor
 from uavfire.agents.policy import team_policy
-from uavfire.agents.vec_env import EpisodeSummary, FireTeamVecEnv, VelocityFeature
+from uavfire.agents.vec_env import EpisodeSummary, FireTeamVecEnv
 
 __all__ = [
     "APE2TD3",
@@ -10,7 +10,6 @@ __all__ = [
     "APE2Settings",
     "EpisodeSummary",
     "FireTeamVecEnv",
-    "VelocityFeature",
     "candidate_predictor",
     "team_policy",
 ]

@@ -12,9 +12,10 @@ Each candidate's score is
 and the best is executed; the executed action is what the replay buffer stores.
 
 Only two hooks change: ``APE2TD3._sample_action`` (training) and
-``APE2Policy._predict`` (evaluation with ``selection="ape2"``).  SB3's ``train()`` —
-twin critics, clipped double-Q targets, delayed actor, target smoothing — is kept; a thin
-wrapper only reads its losses so the trainer can log them per episode.
+``APE2Policy._predict`` (evaluation with ``selection="ape2"``).  The gradient update is SB3's
+``train()`` maths — twin critics, clipped double-Q targets, delayed actor, target smoothing —
+run by the lean update of ``uavfire.agents.lean_td3`` (``lean=False``: SB3's own ``train()``);
+``train`` also keeps its losses so the trainer can log them per episode.
 
 The immediate-reward predictor is a candidate scorer
 ``(observations (B, D), candidates (B, C, 3)) → (B, C)``; ``FireTeamVecEnv`` provides one
@@ -37,7 +38,8 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.td3.policies import TD3Policy
 
-from uavfire import observation as obs_layout
+from uavfire.agents.lean_td3 import lean_train
+from uavfire.observation import decode
 
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 SELECTIONS = ("actor", "ape2")
@@ -92,19 +94,19 @@ def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray
 def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
     """Fire-directed candidates (B, 4, 3) and their validity (B,) (False: no fire known).
 
-    ``geometry`` carries ``arena_size`` (3,), ``max_step`` (3,) (m per step at full
-    command), ``fire_radius``, ``box_half_extent``, ``safety_margin`` (m) and
-    ``config.optimal_distance`` (m): an ``ImmediateRewardPredictor``.  Radially each
+    ``geometry`` is an ``ImmediateRewardPredictor``: its ``spec`` (the observation spec) decodes
+    the observations, and it carries ``step_length`` (3,) (m per step at full command),
+    ``fire_radius``, ``box_half_extent``, ``safety_margin`` (m, at the current level) and
+    ``config.optimal_distance`` (m).  Radially each
     candidate closes a fraction of the gap to d* per step — toward the fire when farther,
     away when nearer — and retreats at ``RETREAT_COMMAND`` inside the safety margin;
     tangentially it patrols around the fire.  Altitude is held.
     """
-    observations = np.asarray(observations, dtype=np.float64)
-    arena = np.asarray(geometry.arena_size, dtype=np.float64)
-    step_length = float(np.asarray(geometry.max_step, dtype=np.float64)[0])
-    position = observations[:, obs_layout.OWN_POSITION][:, :2] * arena[:2]
-    fire = observations[:, obs_layout.NEAREST_FIRE][:, :2] * arena[:2]
-    known = np.any(observations[:, obs_layout.NEAREST_FIRE] != 0.0, axis=1)
+    seen = decode(geometry.spec, observations)
+    step_length = float(np.asarray(geometry.step_length, dtype=np.float64)[0])
+    position = seen.position[:, :2]
+    fire = seen.nearest_fire[:, :2]
+    known = seen.fire_known
     offset = fire - position
     centre_distance = np.linalg.norm(offset, axis=1)
     toward = offset / np.maximum(centre_distance, 1e-9)[:, None]
@@ -178,14 +180,14 @@ class APE2Policy(TD3Policy):
 
     ``selection="actor"`` (default) is stock TD3.  ``selection="ape2"`` scores the
     actor's action and the heuristics (and, when not deterministic, the noisy copies)
-    with ``reward_predictor`` and the critics; the energy term is left out (no previous
-    action at evaluation).  Set ``selection`` and ``reward_predictor`` as attributes.
+    with ``candidate_scorer`` and the critics; the energy term is left out (no previous
+    action at evaluation).  Set ``selection`` and ``candidate_scorer`` as attributes.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.selection = "actor"
-        self.reward_predictor: CandidateScorer | None = None
+        self.candidate_scorer: CandidateScorer | None = None
         self.ape2_settings = APE2Settings()
         self.eval_rng = np.random.default_rng(0)
 
@@ -203,7 +205,7 @@ class APE2Policy(TD3Policy):
             actions.detach().cpu().numpy(),
             self.ape2_settings,
             None if deterministic else self.eval_rng,
-            self.reward_predictor,
+            self.candidate_scorer,
             None,
         )
         return th.as_tensor(chosen, dtype=actions.dtype, device=actions.device)
@@ -216,13 +218,13 @@ def select_action(
     actor_actions: np.ndarray,
     settings: APE2Settings,
     rng: np.random.Generator | None,
-    reward_predictor: CandidateScorer | None,
+    candidate_scorer: CandidateScorer | None,
     previous: np.ndarray | None,
 ) -> np.ndarray:
     """The argmax candidate per row (B, 3), in [−1, 1]."""
-    geometry = getattr(reward_predictor, "geometry", None)
+    geometry = getattr(candidate_scorer, "geometry", None)
     candidates, valid = build_candidates(actor_actions, obs_np, settings, rng, geometry)
-    immediate = reward_predictor(obs_np, candidates) if reward_predictor is not None else None
+    immediate = candidate_scorer(obs_np, candidates) if candidate_scorer is not None else None
     scores = score_candidates(
         critic, observations, candidates, valid, immediate, previous, settings.energy_coef
     )
@@ -234,11 +236,13 @@ class APE2TD3(TD3):
     """TD3 whose exploration is APE2 (``exploration="ape2"``) or Gaussian noise
     (``exploration="gaussian"``, stock TD3 with ``action_noise``).
 
-    :param reward_predictor: candidate scorer ``(obs (B, D), cand (B, C, 3)) → (B, C)``;
+    :param candidate_scorer: candidate scorer ``(obs (B, D), cand (B, C, 3)) → (B, C)``;
         default: the env's ``predict_immediate_reward`` when it has one.
     :param ape2: candidate settings (:class:`APE2Settings`).
     :param exploration: "ape2" or "gaussian".
     :param ape2_seed: seed of the noise generator of the candidates.
+    :param lean: run gradient steps by the lean update (``uavfire.agents.lean_td3``: SB3's
+        maths, about twice as fast); False, or a setup it does not cover, runs SB3's ``train()``.
     Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
     random actions, as SB3.
     """
@@ -250,10 +254,11 @@ class APE2TD3(TD3):
         policy: Any,
         env: Any,
         *args: Any,
-        reward_predictor: CandidateScorer | None = None,
+        candidate_scorer: CandidateScorer | None = None,
         ape2: APE2Settings | None = None,
         exploration: str = "ape2",
         ape2_seed: int | None = None,
+        lean: bool = True,
         **kwargs: Any,
     ) -> None:
         if exploration not in ("ape2", "gaussian"):
@@ -261,9 +266,11 @@ class APE2TD3(TD3):
         self.exploration = exploration
         self.ape2 = ape2 or APE2Settings()
         self.ape2_rng = np.random.default_rng(ape2_seed)
-        self.reward_predictor = reward_predictor
+        self.candidate_scorer = candidate_scorer
         self._previous_actions: np.ndarray | None = None
         self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
+        self.lean = bool(lean)
+        self._lean_update = None
         super().__init__(policy, env, *args, **kwargs)
 
     def _setup_model(self) -> None:
@@ -271,20 +278,26 @@ class APE2TD3(TD3):
         self._attach_predictor(self.env)
 
     def _attach_predictor(self, env: Any) -> None:
-        if self.reward_predictor is None and env is not None and hasattr(env, "predict_immediate_reward"):
+        if self.candidate_scorer is None and env is not None and hasattr(env, "predict_immediate_reward"):
             scorer = env.predict_immediate_reward
-            self.reward_predictor = _with_geometry(scorer, env.reward_predictor)
+            self.candidate_scorer = _with_geometry(scorer, env.reward_predictor)
         if isinstance(self.policy, APE2Policy):
-            self.policy.reward_predictor = self.reward_predictor
+            self.policy.candidate_scorer = self.candidate_scorer
             self.policy.ape2_settings = self.ape2
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
-        self.reward_predictor = None
+        self.candidate_scorer = None
         self._attach_predictor(env)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "reward_predictor", "_previous_actions", "ape2_rng"]
+        return [
+            *super()._excluded_save_params(),
+            "candidate_scorer",
+            "_previous_actions",
+            "ape2_rng",
+            "_lean_update",
+        ]
 
     # ------------------------------------------------------------ the hook
     def _sample_action(
@@ -305,7 +318,7 @@ class APE2TD3(TD3):
                 actor_actions,
                 self.ape2,
                 self.ape2_rng,
-                self.reward_predictor,
+                self.candidate_scorer,
                 previous,
             ).astype(np.float32)
             space = self.action_space
@@ -336,11 +349,13 @@ class APE2TD3(TD3):
 
     # ------------------------------------------------------------ losses
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        """SB3's TD3 update, unchanged; its mean losses are added to ``loss_totals``."""
+        """SB3's TD3 update (the lean one when ``lean`` and the setup allows, else SB3's own);
+        its mean losses are added to ``loss_totals``."""
         values = self.logger.name_to_value
         values.pop("train/actor_loss", None)  # TD3 records it only in steps with an actor update
         self.logger.name_to_excluded.pop("train/actor_loss", None)
-        super().train(gradient_steps, batch_size)
+        if not (getattr(self, "lean", True) and lean_train(self, gradient_steps, batch_size)):
+            super().train(gradient_steps, batch_size)
         for name in ("actor_loss", "critic_loss"):
             if f"train/{name}" in values:
                 self.loss_totals[name][0] += float(values[f"train/{name}"]) * gradient_steps

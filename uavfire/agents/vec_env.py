@@ -12,13 +12,6 @@ Episode starts are seeded: the episode that is the ``j``-th to start gets the se
 uninterrupted one.  The curriculum level of a starting episode is
 ``curriculum(episodes_completed)``, so it follows the trainer's episode counter.
 
-With ``velocity_observation=True`` each row's observation gets three more entries: the
-drone's own displacement over the last control step, per axis, divided by the full-command
-step length (``VelocityFeature``; 0 at reset).  The paper's 58 numbers hold positions only,
-which suits its kinematic drones; a thrust-driven quadrotor tracks its setpoint with a lag
-and needs metres to brake, so without a velocity the critic cannot tell a safe approach from
-one that will overshoot.
-
 Finished episodes are summarised (:class:`EpisodeSummary`) and queued; the trainer
 drains them with :meth:`FireTeamVecEnv.pop_episode_summaries`.
 """
@@ -34,7 +27,6 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from uavfire import observation as obs_layout
 from uavfire.env import FireTeamEnv
 from uavfire.task import episode_success
 
@@ -75,48 +67,6 @@ class EpisodeSummary:
         return episode_success(self.truncated, self.crash, self.fires_seen)
 
 
-class VelocityFeature:
-    """Appends a velocity estimate to observations: (own position now − before) / step length.
-
-    A pure function of two consecutive observations (and the arena size and full-command
-    step length, metres), so a policy outside the VecEnv computes it the same way."""
-
-    size = 3
-
-    def __init__(self, arena_size: np.ndarray, max_step: np.ndarray) -> None:
-        self.arena_size = np.asarray(arena_size, dtype=np.float64)
-        self.max_step = np.asarray(max_step, dtype=np.float64)
-
-    def __call__(self, obs: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
-        """obs (B, D) and the previous step's (B, D) or None (episode start) → (B, D + 3)."""
-        obs = np.asarray(obs, dtype=np.float32)
-        if previous is None:
-            velocity = np.zeros((len(obs), 3))
-        else:
-            moved = (obs[:, obs_layout.OWN_POSITION] - np.asarray(previous)[:, obs_layout.OWN_POSITION]) * (
-                self.arena_size
-            )
-            velocity = np.clip(moved / self.max_step, -1.0, 1.0)
-        return np.concatenate([obs, velocity.astype(np.float32)], axis=1)
-
-    def policy(self, act: Callable[[np.ndarray], np.ndarray], base_size: int) -> Callable:
-        """Wrap ``act`` (on augmented observations) as a policy of plain observations; a jump
-        of more than two full steps (a reset) restarts the estimate."""
-        state: dict[str, np.ndarray | None] = {"previous": None}
-
-        def policy(obs: np.ndarray) -> np.ndarray:
-            obs = np.asarray(obs, dtype=np.float32)[:, :base_size]
-            previous = state["previous"]
-            if previous is not None:
-                jump = np.abs(obs[:, obs_layout.OWN_POSITION] - previous[:, obs_layout.OWN_POSITION])
-                if np.any(jump * self.arena_size > 2 * self.max_step):
-                    previous = None
-            state["previous"] = obs
-            return act(self(obs, previous))
-
-        return policy
-
-
 class _EpisodeRecord:
     """Running totals of one sim's current episode."""
 
@@ -144,7 +94,6 @@ class FireTeamVecEnv(VecEnv):
     :param seed: base seed of the per-episode seeds (None: fresh entropy).
     :param curriculum: episodes completed → curriculum level (1…5) of the next episode;
         None leaves the level as the env was configured.
-    :param velocity_observation: append :class:`VelocityFeature` (3 entries) to each row.
     :param overrides: env overrides (``uavfire.env``), e.g. ``max_steps``.
     """
 
@@ -156,7 +105,6 @@ class FireTeamVecEnv(VecEnv):
         num_drones: int = 2,
         seed: int | None = None,
         curriculum: Callable[[int], int] | None = None,
-        velocity_observation: bool = False,
         **overrides: Any,
     ) -> None:
         if isinstance(num_sims, bool) or not isinstance(num_sims, (int, np.integer)) or num_sims < 1:
@@ -164,14 +112,8 @@ class FireTeamVecEnv(VecEnv):
         self.sims = [FireTeamEnv(scenario, num_drones=num_drones, **overrides) for _ in range(num_sims)]
         self.num_sims = int(num_sims)
         self.num_drones = self.sims[0].num_drones
-        self.base_observation_size = size = self.sims[0].observation_size
+        size = self.sims[0].observation_size
         low = np.zeros(size, dtype=np.float32)
-        self.velocity_feature = None
-        if velocity_observation:
-            first = self.sims[0]
-            self.velocity_feature = VelocityFeature(first.physics.arena_size, first.task.max_step)
-            low = np.concatenate([low, -np.ones(VelocityFeature.size, dtype=np.float32)])
-            size += VelocityFeature.size
         observation_space = gym.spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
         action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         super().__init__(self.num_sims * self.num_drones, observation_space, action_space)
@@ -181,7 +123,6 @@ class FireTeamVecEnv(VecEnv):
         self.episodes_completed = 0
         self._finished: list[EpisodeSummary] = []
         self._records: list[_EpisodeRecord | None] = [None] * self.num_sims
-        self._previous: list[np.ndarray | None] = [None] * self.num_sims
         self._actions: np.ndarray | None = None
         self._obs = np.zeros((self.num_envs, size), dtype=np.float32)
 
@@ -200,11 +141,7 @@ class FireTeamVecEnv(VecEnv):
         obs, _ = env.reset(seed=self._episode_seed(self.episodes_started))
         self.episodes_started += 1
         self._records[sim] = _EpisodeRecord(env.physics.drone_positions())
-        self._previous[sim] = obs
-        return self._augment(obs, None)
-
-    def _augment(self, obs: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
-        return obs if self.velocity_feature is None else self.velocity_feature(obs, previous)
+        return obs
 
     # ------------------------------------------------------------ VecEnv api
     def reset(self) -> VecEnvObs:
@@ -225,9 +162,7 @@ class FireTeamVecEnv(VecEnv):
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         for sim, env in enumerate(self.sims):
             rows = self._rows(sim)
-            plain, reward, terminated, truncated, sim_infos = env.step(self._actions[rows])
-            obs = self._augment(plain, self._previous[sim])
-            self._previous[sim] = plain
+            obs, reward, terminated, truncated, sim_infos = env.step(self._actions[rows])
             rewards[rows] = reward
             record = self._records[sim]
             assert record is not None
@@ -286,7 +221,7 @@ class FireTeamVecEnv(VecEnv):
         count = candidates.shape[1]
         for sim, env in enumerate(self.sims):
             rows = self._rows(sim)
-            obs = np.repeat(observations[rows, : self.base_observation_size], count, axis=0)
+            obs = np.repeat(observations[rows], count, axis=0)
             scores[rows] = env.reward_predictor(obs, candidates[rows].reshape(-1, 3)).reshape(-1, count)
         return scores
 
@@ -294,6 +229,11 @@ class FireTeamVecEnv(VecEnv):
     def reward_predictor(self):
         """A representative predictor (sim 0): its fire radius, arena and safety margin."""
         return self.sims[0].reward_predictor
+
+    @property
+    def observation_spec(self):
+        """The observation spec (``uavfire.observation.ObservationSpec``) every sim shares."""
+        return self.sims[0].observation_spec
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:

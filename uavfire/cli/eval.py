@@ -48,6 +48,15 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-steps must be at least 1, got {args.max_steps}")
     if not 1 <= args.num_drones <= 16:
         raise UserError(f"--num-drones must be in 1..16, got {args.num_drones}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    from uavfire.outputs import check_output_file
+
+    for flag, path in (("--json", args.json), ("--csv", args.csv)):
+        if path is not None:
+            check_output_file(path, flag)  # before the episodes run, not after
+    if args.json is not None and args.csv is not None and args.json.resolve() == args.csv.resolve():
+        raise UserError(f"--json and --csv name the same file {str(args.json)!r}")
     overrides: dict[str, Any] = {}
     if args.max_steps is not None:
         overrides["max_steps"] = args.max_steps

@@ -1,5 +1,6 @@
 """``uavfire figures``: ``run DIR`` redraws a training run's figures
-(``uavfire.viz.figures``); ``scenarios`` (when ``uavfire.viz.scenario_figures`` exists)
+(``uavfire.viz.figures``); ``sweep DIR`` a sweep's (``uavfire.viz.sweep_figures``) and its
+``results.md``; ``scenarios`` (when ``uavfire.viz.scenario_figures`` exists)
 draws the scenario overview."""
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run_parser = subcommands.add_parser("run", help="the paper's Figures 2-5 of a training run folder")
     run_parser.add_argument("run_dir", type=Path, metavar="DIR", help="run folder (holds metrics.csv)")
     run_parser.set_defaults(_figures=_run_figures)
+    sweep_parser = subcommands.add_parser("sweep", help="a sweep's Figure 6, success plots and results.md")
+    sweep_parser.add_argument("sweep_dir", type=Path, metavar="DIR", help="sweep folder (holds summary.csv)")
+    sweep_parser.set_defaults(_figures=_sweep_figures)
     scenarios = _scenario_module()
     if scenarios is not None:
         scenario_parser = subcommands.add_parser("scenarios", help="top views of the six scenarios")
@@ -36,6 +40,17 @@ def _run_figures(args: argparse.Namespace) -> int:
     if not args.run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {args.run_dir}")
     for path in make_figures(args.run_dir):
+        print(path)
+    return 0
+
+
+def _sweep_figures(args: argparse.Namespace) -> int:
+    from uavfire.sweep.results import write_markdown
+    from uavfire.viz.sweep_figures import make_sweep_figures
+
+    if not args.sweep_dir.is_dir():
+        raise FileNotFoundError(f"sweep folder not found: {args.sweep_dir}")
+    for path in [*make_sweep_figures(args.sweep_dir), write_markdown(args.sweep_dir)]:
         print(path)
     return 0
 

@@ -3,8 +3,11 @@
     uavfire render --scenario 5 --policy random --out runs/demo/s5_random.mp4
     uavfire render --scenario 5 --checkpoint runs/s5/checkpoints/final.zip --out s5.mp4 --camera top
 
-One frame at reset and one per control step (0.4 s of simulated time): ``--fps 2.5`` plays
-in real time, the default 10 at four times real time.
+One frame at each reset and one per control step (0.4 s of simulated time): ``--fps 2.5``
+plays in real time, the default 10 at four times real time.  ``--steps N`` control steps are
+rendered per ``--episodes`` take: an episode that ends sooner (a crash, or the step limit)
+is logged with its reason and step and the next episode continues the video, unless
+``--stop-at-episode-end``.
 """
 
 from __future__ import annotations
@@ -24,8 +27,18 @@ CAMERAS = ("overview", "top", "chase")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser)
     parser.add_argument("--out", type=Path, required=True, help="the MP4 to write")
-    parser.add_argument("--steps", type=int, default=300, help="control steps per episode (default 300)")
-    parser.add_argument("--episodes", type=int, default=1, help="episodes, one after another (default 1)")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=300,
+        help="control steps per take (default 300); an episode that ends sooner is followed by the next",
+    )
+    parser.add_argument("--episodes", type=int, default=1, help="takes, one after another (default 1)")
+    parser.add_argument(
+        "--stop-at-episode-end",
+        action="store_true",
+        help="end a take when its episode ends (a crash) instead of starting the next episode",
+    )
     parser.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k (default 0)")
     parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
     parser.add_argument("--width", type=int, default=640, help="frame width in pixels, even (default 640)")
@@ -45,8 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from uavfire.viz.render import GLBackendError, make_policy
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
-    if args.out.suffix.lower() != ".mp4":
-        raise ValueError(f"--out must end in .mp4, got {str(args.out)!r}")
+    check_arguments(args)
     overrides: dict = {}
     if args.checkpoint is not None:
         from uavfire.training.model_files import load_team_policy, trained_env_overrides
@@ -70,6 +82,40 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Every flag checked before a policy loads or a frame is drawn (``UserError``)."""
+    from uavfire.errors import UserError
+    from uavfire.outputs import check_output_file
+    from uavfire.scenarios import get_scenario
+
+    get_scenario(args.scenario)
+    if args.out.suffix.lower() != ".mp4":
+        raise UserError(f"--out must end in .mp4, got {str(args.out)!r}")
+    for flag, value, low, high in (
+        ("--steps", args.steps, 1, MAX_STEPS),
+        ("--episodes", args.episodes, 1, MAX_TAKES),
+        ("--num-drones", args.num_drones, 1, 16),
+        ("--width", args.width, 16, MAX_WIDTH),
+        ("--height", args.height, 16, MAX_HEIGHT),
+        ("--fps", args.fps, 1, 240),
+    ):
+        if not low <= value <= high:
+            raise UserError(f"{flag} must be in {low}..{high}, got {value}")
+    if args.width % 2 or args.height % 2:
+        size = f"{args.width} x {args.height}"
+        raise UserError(f"--width and --height must be even (H.264 yuv420p), got {size}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_output_file(args.out, "--out")
+
+
+MAX_STEPS = 100_000
+"""Control steps of one take: 11 hours of simulated flight, 2.8 hours of video at 10 fps."""
+MAX_TAKES = 1000
+MAX_WIDTH, MAX_HEIGHT = 1920, 1080
+"""Largest frame, pixels: the off-screen buffer of ``uavfire/assets/arena.xml``."""
+
+
 def _record(args: argparse.Namespace, policy, env_overrides: dict) -> Path:
     from uavfire.viz.render import record_episodes
 
@@ -87,4 +133,5 @@ def _record(args: argparse.Namespace, policy, env_overrides: dict) -> Path:
         num_drones=args.num_drones,
         shadows=args.shadows,
         env_overrides=env_overrides or None,
+        stop_at_episode_end=args.stop_at_episode_end,
     )

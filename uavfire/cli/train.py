@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from uavfire.errors import UserError
+from uavfire.outputs import check_output_dir
 from uavfire.training.checkpoints import RunLock, latest_checkpoint
 from uavfire.training.config import DEVICES, TrainConfig, from_mapping, load_yaml
 from uavfire.training.trainer import Trainer
@@ -73,6 +74,9 @@ def resolve(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         if args.out is None:
             raise UserError("--resume needs --out DIR, the run folder to continue")
         run_dir = Path(args.out)
+        if not run_dir.is_dir():
+            raise UserError(f"--resume: {str(run_dir)!r} is not a run folder")
+        check_output_dir(run_dir, "--out")
         _refuse_if_running(run_dir)
         if latest_checkpoint(run_dir) is None:
             raise UserError(f"no checkpoint to resume from in {run_dir / 'checkpoints'}")
@@ -86,10 +90,13 @@ def resolve(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
             raise UserError(f"--resume keeps the run's config; these differ from it: {sorted(changed)}")
         config = from_mapping({k: v for k, v in overrides.items() if k in RESUMABLE}, config)
         return config, run_dir, True
-    config = load_yaml(args.config) if args.config is not None else TrainConfig()
-    config = from_mapping(overrides, config)
+    if args.config is not None:
+        config = load_yaml(args.config, then=overrides)  # the flags win, and the whole is checked
+    else:
+        config = from_mapping(overrides)
     get_scenario(config.scenario)
     run_dir = args.out or Path("runs") / f"{config.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    check_output_dir(run_dir, "--out")
     _refuse_if_running(Path(run_dir))
     if (run_dir / "metrics.csv").exists() or (run_dir / "checkpoints").exists():
         raise UserError(f"{run_dir} already holds a run: pass --resume to continue it, or another --out")

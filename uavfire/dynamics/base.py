@@ -3,12 +3,15 @@
 A plug-in turns the policy's velocity setpoints into actuator commands every
 physics step.  Changing the plug-in changes nothing else in the package: the
 scene attaches ``mjcf_path`` once per drone, and the environment only calls
-``bind`` once, ``reset`` at each episode start and ``apply`` every physics step.
+``bind`` once, ``reset`` at each episode start and, each policy step, ``controller`` once and
+the callable it returns every physics step (by default the geofence, then ``apply``).
 """
 
 from __future__ import annotations
 
 import abc
+import functools
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -60,6 +63,29 @@ class DroneDynamics(abc.ABC):
 
         ``velocity_setpoints`` is (num_drones, 3), world frame, m/s.
         """
+
+    def controller(
+        self,
+        data: mujoco.MjData,
+        velocity_setpoints: np.ndarray,
+        fence: tuple[np.ndarray, np.ndarray] | np.ndarray | None = None,
+        positions: Callable[[], np.ndarray] | None = None,
+    ) -> Callable[[], None]:
+        """One physics step of commands under constant ``velocity_setpoints`` (N, 3), as a
+        callable the scene runs before every ``mj_step`` of a policy step: the geofence
+        ``fence`` = (low, high) on the setpoints if given (``fence``, with ``positions()`` the
+        drones' centres (N, 3) at that step), then ``apply``.  A plug-in may fuse the two and
+        prepare the call once (the compiled quadrotor cascade reads the positions itself)."""
+        if fence is None:
+            return functools.partial(self.apply, data, velocity_setpoints)
+        if positions is None:
+            raise ValueError("a geofence needs the drones' positions")
+        low, high = fence[0], fence[1]
+
+        def fenced() -> None:
+            self.apply(data, self.fence(positions(), velocity_setpoints, low, high))
+
+        return fenced
 
     #: Share of the acceleration limits a fence or a planner brakes with.  The velocity loop
     #: lags its setpoint by ``velocity_time_constant``, so a profile at the full limit overruns.

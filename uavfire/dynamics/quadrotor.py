@@ -11,6 +11,10 @@ new MJCF file (the contract is in ``uavfire/dynamics/__init__.py``).  The gains 
 accelerations and rates (they multiply mass and inertia), so one set flies airframes
 of any size; F450 and Crazyflie 2 share them.
 
+The cascade runs as one compiled call per physics step for all drones of a scene, geofence
+included (``uavfire/dynamics/cascade.py``, numba); ``backend="python"`` keeps the scalar
+per-drone Python path it reproduces to rounding (``tests/test_controller_speed.py``).
+
 Fidelity options, each off by default (``QuadrotorParams``): a first-order motor lag,
 steady wind with seeded Gauss–Markov gusts acting through the body's linear drag, and
 Cheeseman–Bennett ground effect.  The controller knows none of them: it feeds forward
@@ -20,6 +24,7 @@ only the still-air drag of its own velocity.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +32,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from uavfire.dynamics import cascade
 from uavfire.dynamics.base import DroneDynamics
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
@@ -40,6 +46,9 @@ GUST_SEED = 20240
 """Seed of the gust generator when ``reset`` is given no episode generator."""
 _NOISE_BLOCK = 1000
 """Physics steps of gust noise drawn at a time (one numpy call instead of one a step)."""
+BACKENDS = ("auto", "compiled", "python")
+"""``QuadrotorDynamics(backend=…)``: ``"compiled"`` the numba cascade, ``"python"`` the scalar
+per-drone reference path, ``"auto"`` the compiled one where numba is installed."""
 
 
 @dataclass(frozen=True)
@@ -143,7 +152,14 @@ def check_number(name: str, value, positive: bool = False) -> None:
 class QuadrotorDynamics(DroneDynamics):
     """Cascaded velocity controller over a four-rotor thrust-driven free body."""
 
-    def __init__(self, params: QuadrotorParams | None = None, name: str = "f450") -> None:
+    def __init__(
+        self, params: QuadrotorParams | None = None, name: str = "f450", backend: str = "auto"
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "compiled" and not cascade.NUMBA:
+            raise ValueError("backend 'compiled' needs numba (pip install numba), or use backend='python'")
+        self.backend = "python" if backend == "python" or not cascade.NUMBA else "compiled"
         self.name = name
         self.params = params or QuadrotorParams()
         self.mjcf_path = ASSETS / "drones" / self.params.model_file
@@ -224,6 +240,7 @@ class QuadrotorDynamics(DroneDynamics):
         self._timestep = float(model.opt.timestep)
         self._vertical_integral = [0.0] * self._count
         self._bind_fidelity(model, prefixes)
+        self._pack_kernel()
         self._bound = True
 
     def _bind_fidelity(self, model: mujoco.MjModel, prefixes: list[str]) -> None:
@@ -270,6 +287,67 @@ class QuadrotorDynamics(DroneDynamics):
             radius = radii[0]
         self._rotor_radius = float(radius)
 
+    def _pack_kernel(self) -> None:
+        """The compiled cascade's arrays (layouts in ``uavfire/dynamics/cascade.py``)."""
+        count, params, gains = self._count, self.params, self.params.gains
+        index = np.zeros((count, cascade.INDEX_COLUMNS), dtype=np.int64)
+        index[:, cascade.I_QPOS] = self._qpos_adr
+        index[:, cascade.I_QVEL] = self._qvel_adr
+        index[:, cascade.I_BODY] = self._body_list
+        index[:, cascade.I_ACT : cascade.I_ACT + 4] = self.actuator_index
+        const = np.zeros((count, cascade.CONST_COLUMNS))
+        const[:, cascade.C_MASS] = self._mass_list
+        const[:, cascade.C_CAP] = self._thrust_cap
+        const[:, cascade.C_INERTIA : cascade.C_INERTIA + 9] = self.inertia.reshape(count, 9)
+        const[:, cascade.C_MIXER : cascade.C_MIXER + 16] = self.allocation_inverse.reshape(count, 16)
+        const[:, cascade.C_LOW : cascade.C_LOW + 4] = self._thrust_low
+        const[:, cascade.C_HIGH : cascade.C_HIGH + 4] = self._thrust_high
+        if self._ground_on:
+            const[:, cascade.C_ROTOR_POS : cascade.C_ROTOR_POS + 12] = np.reshape(
+                self._rotor_local, (count, 12)
+            )
+            wrench = np.reshape(self._rotor_wrench, (count, 24))
+            const[:, cascade.C_ROTOR_WRENCH : cascade.C_ROTOR_WRENCH + 24] = wrench
+        values = np.zeros(cascade.GAIN_COUNT)
+        values[: cascade.G_DT] = (
+            self.gravity,
+            gains.velocity_gain,
+            self.gravity * self._tan_tilt,
+            self._vertical_limit,
+            -0.5 * gains.attitude_gain,
+            gains.max_body_rate,
+            gains.rate_gain,
+            params.drag_coefficient,
+            gains.vertical_integral_gain,
+            gains.max_vertical_integral,
+        )
+        values[cascade.G_DT] = self._timestep
+        values[cascade.G_LAG_ALPHA] = self._lag_alpha
+        values[cascade.G_WIND : cascade.G_WIND + 3] = params.wind
+        values[cascade.G_GUST_DECAY] = self._gust_decay
+        values[cascade.G_GUST_DRIVE] = self._gust_drive
+        values[cascade.G_ROTOR_RADIUS] = self._rotor_radius if self._ground_on else 0.0
+        # The geofence's constants, as DroneDynamics.fence computes them each call.
+        values[cascade.G_FENCE_GAIN] = 0.5 / self.velocity_time_constant
+        values[cascade.G_FENCE_LAG] = self.velocity_time_constant
+        values[cascade.G_BRAKING : cascade.G_BRAKING + 3] = self.braking_acceleration
+        self._kernel_index, self._kernel_const, self._kernel_gains = index, const, values
+        flags = 0
+        for on, bit in (
+            (self._lag_on, cascade.LAG),
+            (self._wind_on, cascade.WIND),
+            (self._gust_on, cascade.GUST),
+            (self._ground_on, cascade.GROUND),
+        ):
+            flags |= bit if on else 0
+        self._kernel_flags = flags
+        self._kernel_state = np.zeros((count, cascade.STATE_COLUMNS))
+        self._kernel_state[:, cascade.S_ROTOR : cascade.S_ROTOR + 4] = self.hover_thrust()
+        self._noise_block = cascade.empty_noise(count)
+        self._no_fence = np.zeros((2, 3))
+        self._views: tuple | None = None
+        self._kernel = cascade.kernel() if self.backend == "compiled" else None
+
     @staticmethod
     def _unit_wrench(model: mujoco.MjModel, body: int, actuator: int) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame force and torque about the COM of one newton of this rotor's command."""
@@ -298,14 +376,20 @@ class QuadrotorDynamics(DroneDynamics):
         data.xfrc_applied[self.body_ids] = 0.0
         self._vertical_integral = [0.0] * self._count
         self._rotor_state = self.hover_thrust().tolist()
+        state = self._kernel_state
+        state[:] = 0.0
+        state[:, cascade.S_ROTOR : cascade.S_ROTOR + 4] = self._rotor_state
         if self._gust_on:
             if rng is not None:
                 # A child stream: the episode's generator is not advanced, so turning gusts on
                 # changes nothing else in the episode (spawns, fires, random crashes).
                 self._gust_rng = rng.spawn(1)[0]
             sigma = self.params.gust_intensity
-            self._gust = (sigma * self._gust_rng.standard_normal((self._count, 3))).tolist()
+            gust = sigma * self._gust_rng.standard_normal((self._count, 3))
+            self._gust = gust.tolist()
+            state[:, cascade.S_GUST : cascade.S_GUST + 3] = gust
             self._noise, self._noise_at = [], 0
+            self._noise_block = cascade.empty_noise(self._count)
 
     def hover_thrust(self) -> np.ndarray:
         """Per-rotor thrust (N, 4) that holds each drone level and still."""
@@ -330,7 +414,10 @@ class QuadrotorDynamics(DroneDynamics):
         """Air velocity (m/s, world) at drone ``index`` now: the steady wind plus its gust."""
         wx, wy, wz = self.params.wind
         if self._gust_on:
-            gx, gy, gz = self._gust[index]
+            if self.backend == "compiled":
+                gx, gy, gz = self._kernel_state[index, cascade.S_GUST : cascade.S_GUST + 3].tolist()
+            else:
+                gx, gy, gz = self._gust[index]
             return wx + gx, wy + gy, wz + gz
         return wx, wy, wz
 
@@ -351,9 +438,99 @@ class QuadrotorDynamics(DroneDynamics):
         return total
 
     def apply(self, data: mujoco.MjData, velocity_setpoints: np.ndarray) -> None:
-        # Scalar Python per drone: with a handful of drones numpy's per-call overhead
-        # (~1 µs a call) dominates, and this runs every physics step.  Measured by
-        # `uavfire bench`: ~15x faster than the same cascade vectorised in numpy.
+        if self.backend == "compiled":
+            self._apply_compiled(data, velocity_setpoints, None)
+        else:
+            self._apply_scalar(data, velocity_setpoints)
+
+    def controller(self, data, velocity_setpoints, fence=None, positions=None):
+        if self.backend != "compiled" or (fence is not None and type(self).fence is not DroneDynamics.fence):
+            # The scalar reference path, or a subclass with its own geofence rule.
+            return super().controller(data, velocity_setpoints, fence, positions)
+        args = self._kernel_args(data, velocity_setpoints, fence)
+        if not self._gust_on:
+            return functools.partial(self._kernel, *args)
+
+        def gusty() -> None:
+            self._kernel(*args[:9], *self._next_noise(), *args[11:])
+
+        return gusty
+
+    def _apply_compiled(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence) -> None:
+        """One call of the compiled cascade for every drone (and the geofence, if given)."""
+        args = self._kernel_args(data, velocity_setpoints, fence)
+        if self._gust_on:
+            args[9:11] = self._next_noise()
+        self._kernel(*args)
+
+    def _kernel_args(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence) -> list:
+        """The compiled cascade's arguments, checked (the kernel does not check bounds)."""
+        views = self._views
+        if views is None or views[0] is not data:
+            views = self._views = self._kernel_views(data)
+        setpoints = np.ascontiguousarray(velocity_setpoints, dtype=np.float64)
+        if setpoints.shape != (self._count, 3):
+            raise ValueError(f"velocity setpoints must be ({self._count}, 3), got shape {setpoints.shape}")
+        flags = self._kernel_flags
+        if fence is None:
+            fence = self._no_fence
+        else:
+            flags |= cascade.FENCE
+            fence = np.ascontiguousarray(fence, dtype=np.float64)
+            if fence.shape != (2, 3):
+                raise ValueError(f"fence must be (low, high), each (3,), got shape {fence.shape}")
+        return [
+            *views[1:],
+            setpoints,
+            self._kernel_index,
+            self._kernel_const,
+            self._kernel_gains,
+            self._kernel_state,
+            self._noise_block,
+            0,
+            fence,
+            flags,
+        ]
+
+    def _next_noise(self) -> tuple[np.ndarray, int]:
+        """This physics step's gust noise: (block, row), drawn ``_NOISE_BLOCK`` steps at a time."""
+        if self._noise_at >= len(self._noise_block):
+            self._noise_block = self._gust_rng.standard_normal((_NOISE_BLOCK, self._count * 3))
+            self._noise_at = 0
+        self._noise_at += 1
+        return self._noise_block, self._noise_at - 1
+
+    def __getstate__(self) -> dict:
+        # The cached views belong to one MjData's buffers (a copy's would be orphans), and the
+        # compiled kernel is looked up again from numba's cache.
+        state = dict(self.__dict__)
+        state["_views"] = None
+        state["_kernel"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.__dict__.get("_bound") and self.backend == "compiled":
+            self._kernel = cascade.kernel()
+
+    def _kernel_views(self, data: mujoco.MjData) -> tuple:
+        """(data, qpos, qvel, ctrl, xfrc_applied) with a leading scene axis of 1: views of this
+        MjData's buffers, which live as long as it does.  The kernel does not check bounds, so
+        the arrays are checked here against the bound model's indices once."""
+        qpos, qvel, ctrl, xfrc = data.qpos, data.qvel, data.ctrl, data.xfrc_applied
+        index = self._kernel_index
+        if (
+            qpos.shape[0] < index[:, cascade.I_QPOS].max() + 7
+            or qvel.shape[0] < index[:, cascade.I_QVEL].max() + 6
+            or ctrl.shape[0] <= index[:, cascade.I_ACT :].max()
+            or xfrc.shape[0] <= index[:, cascade.I_BODY].max()
+        ):
+            raise ValueError("this MjData is not of the model the quadrotor controller was bound to")
+        return data, qpos[None], qvel[None], ctrl[None], xfrc[None]
+
+    def _apply_scalar(self, data: mujoco.MjData, velocity_setpoints: np.ndarray) -> None:
+        """The reference path: the cascade in scalar Python, drone by drone (numpy's per-call
+        overhead, ~1 µs a call, would dominate a numpy version at a handful of drones)."""
         gains = self.params.gains
         g = self.gravity
         kv = gains.velocity_gain

@@ -3,8 +3,12 @@ training state as data, and the run folder's lock.
 
 A checkpoint folder ``ep-NNNNN/`` holds ``model.zip`` (``uavfire.training.model_files``),
 ``replay.npz``, ``state.json`` (episode counter, env counters and reward normalisers, step
-and update counters, the generators' states) and ``rng.npz`` (torch's and numpy's global
-generator states as arrays).  Nothing in a checkpoint is unpickled: ``.npz`` files are read
+and update counters, the gradient steps still owed, the generators' states) and ``rng.npz``
+(torch's, CUDA's and numpy's global generator states as arrays).  Together they are the
+whole learner: a run resumed from a checkpoint taken between episodes (``num_envs`` 1)
+continues exactly as the uninterrupted run would (``tests/test_run_safety.py``).
+
+Nothing in a checkpoint is unpickled: ``.npz`` files are read
 with ``allow_pickle=False``, JSON is data.  Checkpoints of older uavfire versions kept a
 pickled ``state.pkl``; they are refused rather than loaded.
 """
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +29,10 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     pointer = Path(run_dir) / "checkpoints" / "LATEST"
     if not pointer.is_file():
         return None
-    folder = pointer.parent / pointer.read_text().strip()
+    name = pointer.read_bytes().decode("utf-8", errors="replace").strip()
+    if not re.fullmatch(r"ep-\d{5,}", name):
+        raise ValueError(f"{pointer} is corrupt: it names {name[:40]!r}, not a checkpoint ep-NNNNN")
+    folder = pointer.parent / name
     if (folder / "state.pkl").is_file() and not (folder / STATE).is_file():
         raise ValueError(
             f"{folder} is a checkpoint of an older uavfire (state.pkl): it is not loaded, since "
@@ -47,7 +55,11 @@ class RunLock:
 
         if not self.path.exists():
             return None
-        with open(self.path, "a+") as probe:
+        try:
+            probe = open(self.path, "a+", errors="replace")  # noqa: SIM115 - closed below
+        except OSError:
+            return None  # acquire() then says why the file cannot be used
+        with probe:
             try:
                 fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -60,7 +72,12 @@ class RunLock:
         """Take the lock, or raise ``UserError`` naming the process that holds it."""
         import fcntl
 
-        handle = open(self.path, "a+")  # noqa: SIM115 - held until release()
+        from uavfire.errors import UserError
+
+        try:
+            handle = open(self.path, "a+", errors="replace")  # noqa: SIM115 - held until release()
+        except OSError as error:
+            raise UserError(f"cannot write the lock file {self.path}: {error.strerror or error}") from None
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -93,43 +110,74 @@ STATE = "state.json"
 RNG = "rng.npz"
 
 
-def save_state(folder: Path, model: Any, env: Any, episode: int, elapsed: float) -> None:
-    """Write ``state.json`` and ``rng.npz`` of a training run into ``folder``."""
+def save_state(
+    folder: Path, model: Any, env: Any, episode: int, elapsed: float, *, pending_gradient_steps: int = 0
+) -> None:
+    """Write ``state.json`` and ``rng.npz`` of a training run into ``folder``.
+
+    ``pending_gradient_steps``: the gradient steps SB3's loop owes at this point (a
+    checkpoint written between a rollout and its update); the resumed run runs them first."""
+    import random
+
     import torch as th
 
-    kind, keys, position, has_gauss, cached = np.random.get_state()  # noqa: NPY002 - SB3 noise uses it
+    # numpy's global generator: SB3's replay sampling and the Gaussian action noise of --no-ape2
+    kind, keys, position, has_gauss, cached = np.random.get_state()  # noqa: NPY002
+    version, python_keys, python_gauss = random.getstate()
     state = {
         "episode": int(episode),
         "elapsed_s": float(elapsed),
         "env": env.state_dict(),
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
+        "episode_num": int(model._episode_num),
+        "pending_gradient_steps": int(pending_gradient_steps),
         "numpy_rng": {"kind": kind, "position": int(position), "has_gauss": int(has_gauss), "cached": cached},
+        "python_rng": {"version": version, "gauss": python_gauss},
         "action_space_rng": model.action_space.np_random.bit_generator.state,
         "ape2_rng": model.ape2_rng.bit_generator.state,
     }
+    arrays = {"torch": th.get_rng_state().numpy(), "numpy_keys": keys, "python_keys": np.array(python_keys)}
+    if th.cuda.is_available() and th.cuda.is_initialized():
+        arrays["cuda"] = np.stack([cuda_state.numpy() for cuda_state in th.cuda.get_rng_state_all()])
     (folder / STATE).write_text(json.dumps(state))
     with open(folder / RNG, "wb") as handle:
-        np.savez(handle, torch=th.get_rng_state().numpy(), numpy_keys=keys)
+        np.savez(handle, **arrays)
 
 
 def load_state(folder: Path, model: Any, env: Any) -> dict:
     """Restore what :func:`save_state` wrote onto ``model`` and ``env``; returns the state."""
+    import random
+
     import torch as th
 
     try:
         state = json.loads((folder / STATE).read_text())
         with np.load(folder / RNG, allow_pickle=False) as arrays:
-            torch_state, keys = arrays["torch"], arrays["numpy_keys"]
-    except (OSError, ValueError, KeyError) as error:
+            saved = {name: arrays[name] for name in arrays.files}
+        torch_state, keys = saved["torch"], saved["numpy_keys"]
+        python = state.get("python_rng")
+        python_state = None
+        if python is not None and "python_keys" in saved:
+            python_keys = tuple(int(k) for k in saved["python_keys"])
+            python_state = (int(python["version"]), python_keys, python["gauss"])
+        cuda = saved.get("cuda")
+        rng = state["numpy_rng"]
+        numpy_state = (rng["kind"], keys, int(rng["position"]), int(rng["has_gauss"]), float(rng["cached"]))
+        counters = {name: int(state[name]) for name in ("episode", "num_timesteps", "n_updates")}
+    except (OSError, ValueError, KeyError, TypeError) as error:
         raise ValueError(f"checkpoint {folder} is unreadable: {type(error).__name__}: {error}") from None
     env.load_state_dict(state["env"])
-    model.num_timesteps = int(state["num_timesteps"])
-    model._n_updates = int(state["n_updates"])
+    model.num_timesteps = counters["num_timesteps"]
+    model._n_updates = counters["n_updates"]
+    model._episode_num = int(state.get("episode_num", 0))
     model._last_obs = None  # the sims restart the interrupted episodes
     th.set_rng_state(th.from_numpy(np.ascontiguousarray(torch_state, dtype=np.uint8)))
-    rng = state["numpy_rng"]
-    np.random.set_state((rng["kind"], keys, rng["position"], rng["has_gauss"], rng["cached"]))  # noqa: NPY002
+    if cuda is not None and th.cuda.is_available() and len(cuda) == th.cuda.device_count():
+        th.cuda.set_rng_state_all([th.from_numpy(np.ascontiguousarray(c, dtype=np.uint8)) for c in cuda])
+    np.random.set_state(numpy_state)  # noqa: NPY002
+    if python_state is not None:
+        random.setstate(python_state)
     model.action_space.np_random.bit_generator.state = state["action_space_rng"]
     model.ape2_rng.bit_generator.state = state["ape2_rng"]
     return state

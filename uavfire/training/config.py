@@ -14,9 +14,21 @@ from typing import Any
 import yaml
 
 from uavfire.fileio import atomic_write_text
+from uavfire.validation import (
+    NON_NEGATIVE,
+    POSITIVE,
+    PROBABILITY,
+    Choice,
+    Flag,
+    Integer,
+    ListOf,
+    Number,
+    check_fields,
+    shown,
+)
 
 DEVICES = ("auto", "cpu", "cuda")
-VELOCITY_OBSERVATIONS = ("env", "displacement", "none")
+VELOCITY_OBSERVATIONS = ("env", "none")
 
 
 @dataclass(frozen=True)
@@ -47,8 +59,7 @@ class TrainConfig:
     ours lag their setpoint by ~0.5 s and need metres to brake, and from positions alone
     every learner we tried (APE2 and plain TD3) settled on dashing at the fire and crashing
     in ~15 steps.  "env": the env's ``observe_velocity`` (3 more entries, and APE2's reward
-    predictor then models braking); "displacement": the VecEnv's own estimate
-    (``VelocityFeature``); "none": the paper's 58 numbers."""
+    predictor then models braking); "none": the paper's 58 numbers."""
     video: bool = True
     """Render ``videos/final.mp4`` with the final policy at the end."""
     device: str = "auto"
@@ -103,48 +114,27 @@ class TrainConfig:
     """Further env overrides (``uavfire.env``), e.g. ``{crash_probability: 0.0}``."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
-        object.__setattr__(self, "ape2_sigmas", tuple(float(s) for s in self.ape2_sigmas))
-        object.__setattr__(self, "ape2_action_scales", tuple(float(s) for s in self.ape2_action_scales))
         if not isinstance(self.env_overrides, dict):
-            raise ValueError(f"env_overrides must be a mapping, got {self.env_overrides!r}")
+            raise ValueError(f"env_overrides must be a mapping, got {shown(self.env_overrides)}")
         object.__setattr__(self, "env_overrides", dict(self.env_overrides))
-        whole = [
-            f.name
-            for f in dataclasses.fields(self)
-            if f.type == "int"
-            and (isinstance(getattr(self, f.name), bool) or not isinstance(getattr(self, f.name), int))
-        ]
-        if whole:
-            given = {name: getattr(self, name) for name in whole}
-            raise ValueError(f"config field(s) {whole} must be integers, got {given}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
-        positive = ("episodes", "episodes_per_level", "max_steps", "num_envs", "num_drones", "batch_size")
-        positive += ("buffer_size", "train_freq", "policy_delay", "checkpoint_every", "trajectory_every")
-        positive += ("torch_threads",)
-        bad = [name for name in positive if int(getattr(self, name)) < 1]
-        if bad:
-            raise ValueError(f"config field(s) {bad} must be >= 1")
-        if self.learning_starts < 0 or self.gradient_steps < 0 or self.min_updates_per_episode < 0:
-            raise ValueError("learning_starts, gradient_steps and min_updates_per_episode must be >= 0")
-        if self.velocity_observation not in VELOCITY_OBSERVATIONS:
-            given = self.velocity_observation
-            raise ValueError(f"velocity_observation must be one of {VELOCITY_OBSERVATIONS}, got {given!r}")
-        if self.device not in DEVICES:
-            raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
-        if not self.net_arch:
-            raise ValueError("net_arch needs at least one hidden layer")
+        from uavfire.scenarios import get_scenario
+
+        get_scenario(self.scenario)
+        check_fields(self, RULES)
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        for name in ("ape2_sigmas", "ape2_action_scales"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for name in ("max_steps", "observe_velocity"):
             if name in self.env_overrides:
                 raise ValueError(f"set {name} through the config's own fields, not env_overrides")
-        if self.env_overrides:
-            from uavfire.env import split_overrides
+        from uavfire.dynamics import load_dynamics
+        from uavfire.env import build_configs
 
-            try:
-                split_overrides(self.env_overrides)
-            except TypeError as error:
-                raise ValueError(f"env_overrides: {error}") from None
+        try:  # every override checked now, not once the run folder exists
+            _, task, _ = build_configs(self.scenario, self.env_overrides)
+            load_dynamics(task.dynamics, task.dynamics_params, task.drone_xml)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"env_overrides: {error}") from None
 
     def level(self, episode: int) -> int:
         """Paper's curriculum: the level (1…5) of the episode with this 0-based index."""
@@ -163,6 +153,43 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
 
+def _integers(low: int, high: int, *names: str) -> dict[str, Number]:
+    return {name: Integer(low, high) for name in names}
+
+
+MAX_COUNT = 10**9
+RULES: dict[str, object] = {
+    **_integers(1, MAX_COUNT, "episodes", "episodes_per_level", "checkpoint_every", "trajectory_every"),
+    **_integers(1, MAX_COUNT, "train_freq", "policy_delay"),
+    "max_steps": Integer(1, 10_000_000),
+    **_integers(0, MAX_COUNT, "learning_starts", "gradient_steps", "min_updates_per_episode"),
+    "seed": Integer(0, 2**32 - 1),  # numpy.random.seed, which SB3 calls, takes no more
+    "num_envs": Integer(1, 64),
+    "num_drones": Integer(1, 16),
+    "torch_threads": Integer(1, 256),
+    "batch_size": Integer(1, 65_536),
+    "buffer_size": Integer(1, 100_000_000),
+    "ape2_draws": Integer(0, 100),
+    "ape2": Flag(),
+    "video": Flag(),
+    "ape2_heuristics": Flag(),
+    "velocity_observation": Choice(VELOCITY_OBSERVATIONS),
+    "device": Choice(DEVICES),
+    "net_arch": ListOf(Integer(1, 4096), min_length=1, max_length=8),
+    "learning_rate": Number(0.0, 1.0, low_open=True),
+    "gamma": PROBABILITY,
+    "tau": Number(0.0, 1.0, low_open=True),
+    "target_policy_noise": NON_NEGATIVE,
+    "target_noise_clip": NON_NEGATIVE,
+    "exploration_noise": NON_NEGATIVE,
+    "ape2_sigmas": ListOf(POSITIVE, max_length=16),
+    "ape2_action_scales": ListOf(Number(0.0, 1.0), max_length=16),
+    "ape2_energy_coef": NON_NEGATIVE,
+}
+"""The rule of every field (``uavfire.validation``); sizes are capped where a typo would
+allocate the machine away (``buffer_size``, ``net_arch``, ``batch_size``, ``num_envs``)."""
+
+
 def field_names() -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(TrainConfig))
 
@@ -171,28 +198,49 @@ def from_mapping(data: dict[str, Any], base: TrainConfig | None = None) -> Train
     """Override ``base`` (default: the defaults) with ``data``; unknown keys raise ``ValueError``."""
     if not isinstance(data, dict):
         raise ValueError(f"a config must be a mapping of field names to values, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(field_names()))
+    unknown = sorted(set(data) - set(field_names()), key=str)
     if unknown:
         raise ValueError(f"unknown config key(s) {unknown}; allowed: {sorted(field_names())}")
     return dataclasses.replace(base or TrainConfig(), **data)
 
 
-def load_yaml(path: str | Path, base: TrainConfig | None = None, *, complete: bool = False) -> TrainConfig:
-    """Read a YAML file of overrides; a missing file raises ``FileNotFoundError``, malformed
-    YAML or values ``ValueError``.  ``complete``: the file must name every field (a run's
-    own ``config.yaml``)."""
+def read_yaml(path: str | Path, *, complete: bool = False) -> dict[str, Any]:
+    """The mapping of a YAML file of overrides, unchecked; a missing file raises
+    ``FileNotFoundError``, a file that is not YAML (or not a mapping) ``ValueError``.
+    ``complete``: the file must name every field (a run's own ``config.yaml``)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file (YAML must be UTF-8)") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be a config") from None
     except yaml.YAMLError as error:
         where = getattr(error, "problem_mark", None)
         line = f" (line {where.line + 1})" if where is not None else ""
         raise ValueError(f"{path}: not valid YAML{line}") from None
+    data = {} if data is None else data
     if complete and (not isinstance(data, dict) or set(field_names()) - set(data)):
         missing = sorted(set(field_names()) - set(data)) if isinstance(data, dict) else ["all"]
         raise ValueError(f"{path} is not a complete run config (missing {missing}); was it emptied or cut?")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a config must be a mapping of field names to values, got {shown(data)}")
+    return data
+
+
+def load_yaml(
+    path: str | Path,
+    base: TrainConfig | None = None,
+    *,
+    complete: bool = False,
+    then: dict[str, Any] | None = None,
+) -> TrainConfig:
+    """``base`` (default: the defaults) overridden by a YAML file (:func:`read_yaml`) and then by
+    ``then`` (command-line flags); the result is checked once, as a whole, and a bad value is a
+    ``ValueError`` that names the file."""
+    data = {**read_yaml(path, complete=complete), **(then or {})}
     try:
         return from_mapping(data, base)
     except (ValueError, TypeError) as error:

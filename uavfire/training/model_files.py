@@ -79,21 +79,23 @@ def make_vec_env(config: TrainConfig, *, curriculum: Any = None) -> Any:
         num_drones=config.num_drones,
         seed=config.seed,
         curriculum=curriculum,
-        velocity_observation=config.velocity_observation == "displacement",
         **config.env_kwargs(),
     )
 
 
 def save_model(model: Any, path: Path, config: TrainConfig) -> None:
-    """SB3's zip of ``model`` plus ``uavfire.json`` with ``config``."""
+    """SB3's zip of ``model`` plus ``uavfire.json`` with ``config`` and the observation spec of
+    the env it trains on (``uavfire.observation.ObservationSpec``)."""
     model.save(path)
+    metadata: dict[str, Any] = {"format": FORMAT, "config": config.to_dict()}
+    spec = getattr(model.get_env(), "observation_spec", None)
+    if spec is not None:
+        metadata["observation_spec"] = spec.to_dict()
     with zipfile.ZipFile(path, "a") as archive:
-        archive.writestr(METADATA, json.dumps({"format": FORMAT, "config": config.to_dict()}))
+        archive.writestr(METADATA, json.dumps(metadata))
 
 
-def read_config(path: Path) -> TrainConfig | None:
-    """The ``TrainConfig`` inside a model file, or None when it has none; a file that is not
-    a zip, or whose metadata is malformed, is ``ValueError``."""
+def _read_metadata(path: Path) -> dict | None:
     try:
         with zipfile.ZipFile(path) as archive:
             if METADATA not in archive.namelist():
@@ -103,7 +105,28 @@ def read_config(path: Path) -> TrainConfig | None:
         raise ValueError(f"cannot read model {str(path)!r}: {type(error).__name__}: {error}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("config"), dict):
         raise ValueError(f"model {str(path)!r}: {METADATA} is not a uavfire model description")
-    return from_mapping(data["config"])
+    return data
+
+
+def read_observation_spec(path: Path) -> Any:
+    """The observation spec a model file was trained on, or None when it carries none (saved
+    before specs were stored); a malformed one is ``ValueError``."""
+    from uavfire.observation import ObservationSpec
+
+    data = _read_metadata(path)
+    if data is None or "observation_spec" not in data:
+        return None
+    try:
+        return ObservationSpec.from_dict(data["observation_spec"])
+    except ValueError as error:
+        raise ValueError(f"model {str(path)!r}: {error}") from None
+
+
+def read_config(path: Path) -> TrainConfig | None:
+    """The ``TrainConfig`` inside a model file, or None when it has none; a file that is not
+    a zip, or whose metadata is malformed, is ``ValueError``."""
+    data = _read_metadata(path)
+    return None if data is None else from_mapping(data["config"])
 
 
 def run_config_of(path: Path) -> Path:
@@ -192,4 +215,8 @@ def load_team_policy(
             "it would unpickle code from the file: pass --trust-pickle if you trust where it came from"
         )
     overrides = trained_env_overrides(path) if env_overrides is None else dict(env_overrides)
-    return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides)
+    spec = read_observation_spec(path) if config is not None else None
+    try:
+        return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec)
+    except ValueError as error:
+        raise ValueError(f"model {str(path)!r}: {error}") from None

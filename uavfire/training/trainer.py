@@ -17,6 +17,15 @@ temporary folder that is then renamed, and ``LATEST`` is replaced atomically aft
 run killed at any moment loses at most the episodes since its last checkpoint.
 ``--resume`` loads the latest checkpoint (model, optimisers, replay buffer, reward
 normalisers, curriculum, episode counter, RNG states) and cuts ``metrics.csv`` back to it.
+
+Checkpoints are written between episodes, after SB3's rollout and before its update of that
+step (the resumed run runs that update first), so that a run resumed from any checkpoint
+writes the very rows (rewards, losses, counters; all but ``wall_time_s``) of the run never
+interrupted, with ``num_envs`` 1 (with more simulators the episodes under way in the others
+are drawn again).  A first SIGINT or SIGTERM finishes the episode under way (at most
+``max_steps`` steps), checkpoints and exits 130/143; a second stops after the current step,
+checkpointed mid-episode (resumable, but not bit-for-bit).  A failed start removes what it
+created: the folders, or the files it added to an existing one.
 """
 
 from __future__ import annotations
@@ -71,6 +80,7 @@ class Trainer:
         self.resume = resume
         self.checkpoint_dir = self.run_dir / "checkpoints"
         self.trajectory_dir = self.run_dir / "trajectories"
+        self.pending_gradient_steps = 0
 
     # -------------------------------------------------------------- setup
     def _setup_logging(self) -> None:
@@ -102,14 +112,21 @@ class Trainer:
         from stable_baselines3.common.logger import configure
 
         c = self.config
-        created = not self.run_dir.exists()
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        # the outermost folder this start creates (``--out a/b/run`` may create ``a``)
+        created = next((p for p in reversed((self.run_dir, *self.run_dir.parents)) if not p.exists()), None)
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            if created is not None:
+                shutil.rmtree(created, ignore_errors=True)
+            reason = error.strerror or error
+            raise UserError(f"cannot create the run folder {self.run_dir}: {reason}") from None
+        before = set() if created is not None else {p.name for p in self.run_dir.iterdir()}
         lock = RunLock(self.run_dir)
         try:
             lock.acquire()
         except UserError:
-            if created:
-                shutil.rmtree(self.run_dir, ignore_errors=True)
+            self._remove_new(created, before)
             raise
         self._setup_logging()
         started = False
@@ -117,13 +134,13 @@ class Trainer:
             th.set_num_threads(c.torch_threads)
             if c.device == "cuda" and not th.cuda.is_available():
                 raise UserError("--device cuda, but torch sees no CUDA device")
-            save_yaml(c, self.run_dir / "config.yaml")
             env = self._make_env()
             if self.resume:
                 model, start_episode, elapsed = self._load(env)
             else:
                 model, start_episode, elapsed = self._make_model(env), 0, 0.0
                 self._truncate_metrics(0)
+            save_yaml(c, self.run_dir / "config.yaml")  # once the run is sure to start
             model.set_logger(configure(str(self.run_dir / "tensorboard"), ["tensorboard"]))
             self.model, self.env = model, env
             log.info(
@@ -142,15 +159,27 @@ class Trainer:
                 log.info("nothing to do: %d episodes already trained", start_episode)
             self._finish(model)
         except BaseException:
-            if created and not started:  # a failed start leaves no folder behind
+            if not started:  # a failed start leaves nothing behind
                 self._teardown_logging()
                 lock.release()
-                shutil.rmtree(self.run_dir, ignore_errors=True)
+                self._remove_new(created, before)
             raise
         finally:
             self._teardown_logging()
             lock.release()
         return self.run_dir
+
+    def _remove_new(self, created: Path | None, before: set[str]) -> None:
+        """Undo a failed start: the folders it created, or what it added to an existing one."""
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+            return
+        for path in self.run_dir.iterdir():
+            if path.name not in before:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
 
     def _learn(self, model: Any, env: Any, start_episode: int, elapsed: float) -> None:
         from stable_baselines3.common.callbacks import BaseCallback
@@ -175,13 +204,18 @@ class Trainer:
                 self.saved: Path | None = None
                 self.last_checkpoint = start_episode
                 self.updates_mark = model._n_updates
+                self.signals_seen = 0
+                self.episodes_at_signal = 0
 
             def _on_step(self) -> bool:
                 if self.stop:
                     return False
                 finished = env.pop_episode_summaries()
-                if not finished:
-                    return self._carry_on()
+                if finished:
+                    self._write(finished)
+                return self._carry_on()
+
+            def _write(self, finished: list) -> None:
                 self._top_up_updates(len(finished))
                 losses = model.pop_losses()
                 base = env.episodes_completed - len(finished)
@@ -206,14 +240,31 @@ class Trainer:
                         refresh=False,
                     )
                 metrics.flush()
-                return self._carry_on()
 
             def _carry_on(self) -> bool:
-                """False after SIGINT/SIGTERM, once the episodes finished so far are checkpointed."""
-                if signalled[0] is None:
+                """After a first SIGINT/SIGTERM the episode under way is finished (the checkpoint
+                is then written between episodes, in ``_on_rollout_end``); after a second the run
+                stops after this step, checkpointed mid-episode."""
+                if signalled[1] == self.signals_seen:
+                    return True
+                if self.signals_seen == 0:
+                    self.episodes_at_signal = env.episodes_completed
+                    log.warning(
+                        "%s: finishing the episode under way (at most %d steps), then checkpointing; "
+                        "send it again to stop after this step",
+                        signal.Signals(signalled[0]).name,
+                        c.max_steps,
+                    )
+                self.signals_seen = signalled[1]
+                if self.signals_seen < 2:
                     return True
                 done = min(env.episodes_completed, c.episodes)
-                metrics.flush()
+                log.warning(
+                    "second %s: stopping mid-episode; the resumed run redraws episode %d "
+                    "(it will not match an uninterrupted run exactly)",
+                    signal.Signals(signalled[0]).name,
+                    done,
+                )
                 self.saved = trainer._checkpoint(model, env, done, time.perf_counter() - started)
                 self.stop = True
                 return False
@@ -230,27 +281,31 @@ class Trainer:
                 self.updates_mark = model._n_updates
 
             def _on_rollout_end(self) -> None:
+                """Checkpoints are written here, between a rollout and SB3's update of it."""
                 done = min(env.episodes_completed, c.episodes)
                 if self.stop or done == self.last_checkpoint:
                     return
-                if done >= c.episodes or done - self.last_checkpoint >= c.checkpoint_every:
-                    metrics.flush()
-                    trainer._checkpoint(model, env, done, time.perf_counter() - started)
+                finishing = self.signals_seen > 0 and env.episodes_completed > self.episodes_at_signal
+                if done >= c.episodes or done - self.last_checkpoint >= c.checkpoint_every or finishing:
+                    self.saved = trainer._checkpoint(model, env, done, time.perf_counter() - started)
                     self.last_checkpoint = done
-                    self.stop = done >= c.episodes
+                    self.stop = done >= c.episodes or finishing
 
         callback = EpisodeCallback()
         budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
-        signalled: list[int | None] = [None]
+        signalled: list[int] = [0, 0]  # the last signal's number, signals received
         previous = _catch_stop_signals(signalled)
         try:
+            if self.resume and self.pending_gradient_steps:
+                # the update SB3's loop was about to run when the checkpoint was written
+                model.train(gradient_steps=self.pending_gradient_steps, batch_size=model.batch_size)
             model.learn(budget, callback=callback, log_interval=None, reset_num_timesteps=not self.resume)
         finally:
             for number, handler in previous.items():
                 signal.signal(number, handler)
             bar.close()
             metrics.close()
-        if signalled[0] is not None:
+        if signalled[1]:
             name = signal.Signals(signalled[0]).name
             log.info("stopped by %s; checkpoint %s", name, callback.saved)
             raise Interrupted(
@@ -298,7 +353,8 @@ class Trainer:
         temporary.mkdir()
         save_model(model, temporary / "model.zip", self.config)
         save_replay(model.replay_buffer, temporary / "replay.npz")
-        save_state(temporary, model, env, episode, elapsed)
+        pending = model.gradient_steps if model.num_timesteps > model.learning_starts else 0
+        save_state(temporary, model, env, episode, elapsed, pending_gradient_steps=pending)
         shutil.rmtree(final, ignore_errors=True)
         os.replace(temporary, final)
         atomic_write_text(self.checkpoint_dir / "LATEST", name + "\n")
@@ -315,6 +371,7 @@ class Trainer:
         model = load_model(folder / "model.zip", self.config, env, device=self.config.device)
         load_replay(model.replay_buffer, folder / "replay.npz")
         state = load_state(folder, model, env)
+        self.pending_gradient_steps = int(state.get("pending_gradient_steps", 0))
         episode = int(state["episode"])
         self._truncate_metrics(episode)
         for path in self.trajectory_dir.glob("episode_*.npz"):
@@ -366,8 +423,8 @@ class Trainer:
 
 
 def _catch_stop_signals(signalled: list) -> dict:
-    """Record SIGINT/SIGTERM in ``signalled[0]`` instead of dying (the training loop then
-    checkpoints and stops); returns the handlers to restore.  Outside the main thread
+    """Record SIGINT/SIGTERM in ``signalled`` (the last number, and a count) instead of dying
+    (the training loop then checkpoints and stops); returns the handlers to restore.  Outside the main thread
     signals cannot be caught, and nothing is installed."""
     import threading
 
@@ -376,6 +433,7 @@ def _catch_stop_signals(signalled: list) -> dict:
 
     def record(number: int, frame: Any) -> None:
         signalled[0] = number
+        signalled[1] += 1
 
     previous = {}
     for number in (signal.SIGINT, signal.SIGTERM):

@@ -37,10 +37,31 @@ def _load_metrics(run_dir: Path):
     path = run_dir / "metrics.csv"
     if not path.is_file():
         raise FileNotFoundError(f"no metrics.csv in {run_dir}: not a training run folder")
-    frame = pd.read_csv(path)
+    try:  # a junk file is a one-line error (pandas' parse errors are ValueErrors)
+        frame = pd.read_csv(path)
+        missing = [name for name in FIGURE_COLUMNS if name not in frame.columns]
+        if missing:
+            raise ValueError(f"no column(s) {missing}")
+        frame[list(FIGURE_COLUMNS)] = frame[list(FIGURE_COLUMNS)].apply(pd.to_numeric)
+    except ValueError as error:
+        reason = " ".join(str(error).split())[:120]
+        raise ValueError(f"{path} is not the metrics.csv of a uavfire run: {reason}") from None
     if frame.empty:
         raise ValueError(f"{path} has no episodes yet")
     return frame
+
+
+FIGURE_COLUMNS = (
+    "episode",
+    "actor_loss",
+    "critic_loss",
+    "length",
+    "success",
+    "reward",
+    "distance_to_fire",
+    "distance_to_fire_std",
+)
+"""The ``metrics.csv`` columns the figures read, all numeric."""
 
 
 def make_figures(run_dir: str | Path) -> list[Path]:

@@ -5,8 +5,9 @@ glowing orange-red cylinders (parked pool fires are invisible and far outside ev
 camera), the 1 m checker floor as the exploration grid, each drone in its team colour
 with a ground marker and a fading trail of its recent path, and a text overlay
 (scenario, step, the team's fires seen and tiles viewed).  ``FireTeamEnv`` drives the
-trail through the ``reset()`` / ``record()`` hooks; ``record_episodes`` writes whole
-episodes of a policy to an MP4 (H.264, yuv420p) through ``imageio-ffmpeg``.
+trail through the ``reset()`` / ``record()`` hooks; ``record_episodes`` writes a policy's
+flight to an MP4 (H.264, yuv420p) through ``imageio-ffmpeg``, so many control steps per take,
+the next episode following one that ends early (a crash), with the reason logged.
 
 OpenGL backend
 --------------
@@ -34,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from uavfire.outputs import check_output_file, make_parent
 from uavfire.scene import TEAM_COLOURS
 from uavfire.viz.glbackend import (
     APT_PACKAGES,
@@ -479,6 +481,13 @@ def make_policy(
 
 
 # --------------------------------------------------------------------------- video
+def end_reason(terminated: bool, crash: str | None, step: int, max_steps: int) -> str:
+    """Why an episode ended, in words: its crash cause and step, or its step limit."""
+    if terminated:
+        return f"crash ({crash}) at step {step}"
+    return f"step limit ({max_steps}) reached at step {step}"
+
+
 def record_episodes(
     scenario: int,
     policy: Policy,
@@ -494,12 +503,17 @@ def record_episodes(
     env_overrides: dict[str, Any] | None = None,
     num_drones: int = 2,
     shadows: bool = False,
+    stop_at_episode_end: bool = False,
 ) -> Path:
-    """Render ``episodes`` episodes of ``policy`` in ``scenario`` to an MP4 at ``out_path``.
+    """Render ``episodes`` takes of ``steps`` control steps each of ``policy`` in ``scenario``
+    to an MP4 at ``out_path``.
 
-    Each episode gives one frame at reset and one after every control step, up to
-    ``steps`` steps or until it ends (a crash ends it early).  Episode ``k`` is reset
-    with seed ``seed + k``.  Width and height must be even (yuv420p).  Returns the path.
+    Each take starts an episode; one frame is written at every reset and one after every
+    control step.  An episode that ends before its take has ``steps`` steps (a crash, or the
+    env's ``max_steps``) is logged with its reason and step, and the next episode continues
+    the take; ``stop_at_episode_end`` ends the take there instead.  The ``k``-th episode
+    (counting from 0 over the whole video) is reset with seed ``seed + k``.  Width and height
+    must be even (yuv420p).  Returns the path.
     """
     import imageio.v2 as imageio
 
@@ -511,8 +525,7 @@ def record_episodes(
         raise ValueError(f"width and height must be even for H.264 yuv420p, got {width} x {height}")
     if fps < 1:
         raise ValueError(f"fps must be >= 1, got {fps}")
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path = make_parent(check_output_file(out_path, "video"))
     env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
     renderer = SceneRenderer(env, width=width, height=height, shadows=shadows)
     camera = resolve_camera(env.physics.model, camera)
@@ -525,28 +538,60 @@ def record_episodes(
         ffmpeg_log_level="error",
     )
     frames = 0
+    started_episodes = 0
+    failed = False
     started = time.perf_counter()
+
+    def start_episode() -> np.ndarray:
+        nonlocal started_episodes
+        obs, _ = env.reset(seed=seed + started_episodes)
+        started_episodes += 1
+        renderer.reset()
+        if callable(getattr(policy, "reset", None)):
+            policy.reset()  # a stateful policy (a lawnmower's waypoint) starts over
+        frame(obs)
+        return obs
+
+    def frame(obs: np.ndarray) -> None:
+        nonlocal frames
+        header = [f"episode {started_episodes}"] if episodes > 1 or started_episodes > 1 else []
+        writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
+        frames += 1
+
     try:
-        for episode in range(episodes):
-            obs, _ = env.reset(seed=seed + episode)
-            renderer.reset()
-            if callable(getattr(policy, "reset", None)):
-                policy.reset()  # a stateful policy (a lawnmower's waypoint) starts over
-            header = [f"episode {episode + 1}/{episodes}"] if episodes > 1 else []
-            writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
-            frames += 1
-            for _ in range(steps):
+        for _ in range(episodes):
+            obs = start_episode()
+            for taken in range(steps):
                 actions = np.asarray(policy(obs), dtype=np.float64).reshape(env.num_drones, 3)
-                obs, _, terminated, truncated, _ = env.step(actions)
+                obs, _, terminated, truncated, infos = env.step(actions)
                 renderer.record()
-                writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
-                frames += 1
-                if terminated or truncated:
+                frame(obs)
+                if not (terminated or truncated):
+                    continue
+                reason = end_reason(terminated, infos[0]["crash"], infos[0]["step"], env.config.max_steps)
+                if stop_at_episode_end or taken == steps - 1:
+                    log.info("episode %d ended: %s", started_episodes, reason)
                     break
+                log.info(
+                    "episode %d ended: %s; episode %d continues the video (%d of %d steps left)",
+                    started_episodes,
+                    reason,
+                    started_episodes + 1,
+                    steps - taken - 1,
+                    steps,
+                )
+                obs = start_episode()
+    except BrokenPipeError:
+        failed = True
+        raise ValueError(f"ffmpeg stopped writing {str(out_path)!r} (disk full, or removed?)") from None
     finally:
-        writer.close()
         renderer.close()
         env.close()
+        try:
+            writer.close()
+        except Exception:  # ffmpeg's own complaint about the pipe that broke above
+            if not failed:
+                raise
     elapsed = time.perf_counter() - started
     log.info(
         "wrote %s: %d frames %d x %d in %.1f s (%.1f frames/s)",

@@ -1,0 +1,18 @@
+# The paper's ablation (Figure 6): every scenario x the 11 configurations (baseline and each
+# of the ten reward components removed), one seed per cell; raise seeds where the budget allows.
+#   uavfire sweep --spec eval/ablation.yaml --out runs/ablation
+# Same keys as eval/sweep.yaml (uavfire/sweep/spec.py, SweepSpec); flags override.
+
+scenarios: 1-6
+seeds: 1
+configs: all
+
+train_config: ../train/scenario{scenario}.yaml
+train: {}
+
+eval_episodes: 500
+eval_seed: 1000
+baselines: [random, lawnmower, orbit]
+
+cpus_per_trial: 1
+max_failures: 1

@@ -1,0 +1,297 @@
+"""``uavfire sweep``: the statistics on hand-computed cases, the spec's validation, and tiny
+real sweeps on a local Ray (train, evaluate, tables, figures; rerun; an injected failure)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from uavfire.cli import main
+from uavfire.errors import UserError
+from uavfire.sweep import stats
+from uavfire.sweep.jobs import run_payload, train_payload
+from uavfire.sweep.results import SUMMARY_METRICS, markdown_table, summarize
+from uavfire.sweep.runner import SweepLock, run_sweep
+from uavfire.sweep.spec import CONFIGS, Job, load_spec, make_spec, parse_configs, parse_int_list, parse_seeds
+
+REPO = Path(__file__).resolve().parent.parent
+
+TINY_TRAIN = {
+    "episodes": 2,
+    "max_steps": 8,
+    "learning_starts": 12,
+    "net_arch": [8, 8],
+    "batch_size": 8,
+    "buffer_size": 500,
+    "min_updates_per_episode": 2,
+    "checkpoint_every": 1,
+    "trajectory_every": 1,
+}
+
+
+def tiny_spec(tmp_path: Path, **extra) -> Path:
+    data = {
+        "scenarios": [6],
+        "seeds": 2,
+        "configs": ["baseline", "no_discovery"],
+        "train": TINY_TRAIN,
+        "eval_episodes": 2,
+        "eval_seed": 100,
+        "baselines": ["orbit", "random"],
+        **extra,
+    }
+    path = tmp_path / "tiny_sweep.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+# ------------------------------------------------------------------ statistics, by hand
+def test_iqm_of_known_arrays():
+    assert stats.iqm([0, 1, 2, 3, 10]) == pytest.approx(2.0)  # one cut from each end: mean(1, 2, 3)
+    assert stats.iqm([7, 1, 100, 3, 2, 5, 4, 6]) == pytest.approx(4.5)  # mean(3, 4, 5, 6)
+    assert stats.iqm([4.0]) == 4.0
+
+
+def test_bootstrap_interval_brackets_the_iqm_and_is_reproducible():
+    values = [0.2, 0.9, 0.5, 0.7, 1.0]
+    centre, low, high = stats.iqm_ci(values, seed=3)
+    assert centre == pytest.approx(0.7)
+    assert min(values) <= low <= centre <= high <= max(values) and low < high
+    assert stats.iqm_ci(values, seed=3) == (centre, low, high)
+    # constant values: the interval collapses onto them
+    assert stats.iqm_ci([0.5, 0.5, 0.5]) == (0.5, 0.5, 0.5)
+    # one seed gives no interval
+    only = stats.iqm_ci([0.8])
+    assert only[0] == 0.8 and np.isnan(only[1]) and np.isnan(only[2])
+
+
+def test_bootstrap_is_stratified():
+    # Each stratum is constant, so every stratified resample is [0, 0, 10, 10] (IQM 5) and
+    # the interval is exactly (5, 5); resampling the pooled four values would vary it.
+    assert stats.iqm_ci([[0.0, 0.0], [10.0, 10.0]]) == (5.0, 5.0, 5.0)
+    pooled = stats.iqm_ci([0.0, 0.0, 10.0, 10.0])
+    assert pooled[1] < 5.0 < pooled[2]
+
+
+def test_probability_of_improvement_by_hand():
+    # pairs (x, y): x=1 beats 0 (1); x=2 ties 2 twice (0.5 + 0.5) and beats 0 (1); x=3 beats all (3)
+    assert stats.probability_of_improvement([1, 2, 3], [2, 2, 0]) == pytest.approx(6 / 9)
+    assert stats.probability_of_improvement([1, 1], [1, 1]) == 0.5
+    assert stats.probability_of_improvement([5, 6], [1, 2]) == 1.0
+    # two strata: 1.0 and 0.0 average to 0.5
+    assert stats.probability_of_improvement([[5, 6], [0, 0]], [[1, 2], [3, 3]]) == 0.5
+
+
+def test_summary_rows_match_a_hand_case():
+    rows = []
+    for config, successes in (("baseline", [0.5, 0.6, 0.7]), ("no_discovery", [0.6, 0.9, 0.8])):
+        for seed, success in enumerate(successes):
+            rows.append(
+                {
+                    "scenario": 3,
+                    "config": config,
+                    "seed": seed,
+                    "success_rate": success,
+                    "fires_seen_mean": 8.0,
+                    "cells_viewed_mean": 100.0 + seed,
+                    "success_rate_without_random_crash": success,
+                }
+            )
+    summary = summarize(rows)
+    assert [(row["config"], row["seeds"]) for row in summary] == [("baseline", 3), ("no_discovery", 3)]
+    baseline, ablated = summary
+    # n = 3: trim_mean cuts int(0.75) = 0 values, so the IQM is the mean
+    assert baseline["success_rate_iqm"] == pytest.approx(0.6)
+    assert ablated["success_rate_iqm"] == pytest.approx(0.7666666666)
+    # ablated vs baseline: 0.6 ties 0.6 and beats 0.5 (1.5); 0.9 and 0.8 beat all three (6)
+    assert ablated["success_rate_poi"] == pytest.approx(7.5 / 9)
+    assert baseline["success_rate_poi"] == 0.5
+    assert baseline["fires_seen_mean_ci_low"] == baseline["fires_seen_mean_ci_high"] == 8.0
+    for row in summary:
+        for metric in SUMMARY_METRICS:
+            assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
+    table = markdown_table(summary, {})
+    assert "| 3 | no_discovery | 3 | 76.7 % [" in table and table.count("\n") == 4
+
+
+# ------------------------------------------------------------------ the spec
+def test_grid_parsing_and_one_line_errors():
+    assert parse_int_list("1-3,5", "scenarios") == (1, 2, 3, 5)
+    assert parse_seeds(3) == (0, 1, 2) and parse_seeds("4,7") == (4, 7) and parse_seeds("2-3") == (2, 3)
+    assert parse_configs("all") == CONFIGS and len(CONFIGS) == 11
+    assert parse_configs("no_discovery,baseline") == ("baseline", "no_discovery")
+    for call, message in (
+        (lambda: parse_configs("no_wind"), "unknown configuration"),
+        (lambda: parse_int_list("1-x", "scenarios"), "not an integer"),
+        (lambda: parse_seeds(0), "at least 1"),
+        (lambda: make_spec({"scenarios": "7"}), "scenarios must be among 1..6"),
+        (lambda: make_spec({"train": {"seed": 3}}), "come from the sweep's grid"),
+        (lambda: make_spec({"train": {"episodez": 3}}), "unknown config key"),
+        (lambda: make_spec({"baselines": ["spiral"]}), "unknown baseline"),
+    ):
+        with pytest.raises(ValueError, match=message) as error:
+            call()
+        assert "\n" not in str(error.value)
+
+
+def test_the_shipped_specs_validate():
+    sweep = make_spec(load_spec(REPO / "eval" / "sweep.yaml"))
+    assert sweep.scenarios == (1, 2, 3, 4, 5, 6) and sweep.seeds == (0, 1, 2, 3, 4)
+    assert len(sweep.jobs()) == 6 * 5 + 6 and sweep.eval_episodes == 500
+    ablation = make_spec(load_spec(REPO / "eval" / "ablation.yaml"))
+    assert ablation.configs == CONFIGS and len(ablation.jobs()) == 6 * 11 + 6
+    config = ablation.trial_config(4, "no_regeneration", 0)
+    assert config.scenario == 4 and config.env_overrides["disabled_rewards"] == ["regeneration"]
+    assert config.video is False
+
+
+def test_spec_file_errors(tmp_path: Path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("scenarios: [6]\nwhatever: 1\n")
+    assert main(["sweep", "--spec", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "unknown key(s) ['whatever']" in capsys.readouterr().err
+    assert main(["sweep", "--configs", "no_wind", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown configuration" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_folder_is_locked(tmp_path: Path):
+    lock = SweepLock(tmp_path)
+    lock.acquire()
+    try:
+        with pytest.raises(UserError, match="in use by another uavfire sweep"):
+            run_sweep(make_spec({"scenarios": [6], "seeds": 1}), tmp_path, progress=False)
+    finally:
+        lock.release()
+
+
+def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path: Path):
+    from uavfire.training.trainer import Trainer
+
+    spec = make_spec({**load_spec(tiny_spec(tmp_path)), "seeds": [0], "configs": ["baseline"]})
+    job = Job("train", 6, "baseline", 0)
+    payload = train_payload(spec, job, tmp_path / "sweep")
+    config = spec.trial_config(6, "baseline", 0)
+    run = Path(payload["run_dir"])
+    Trainer(config.replace(episodes=1), run).train()  # stands for a trial killed after episode 1
+    metrics = run_payload(payload)
+    rows = read_csv(run / "metrics.csv")
+    assert [row["episode"] for row in rows] == ["0", "1"]
+    assert "resuming scenario 6 from episode 1 to 2" in (run / "train.log").read_text()
+    summary = json.loads(Path(payload["eval_json"]).read_text())
+    assert summary["episodes"] == 2 and summary["sweep"]["train_episodes"] == 2
+    assert metrics["success_rate"] == summary["success_rate"]
+
+
+# ------------------------------------------------------------------ tiny sweeps on a local Ray
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    from ray import cloudpickle
+
+    # the failing runner below is defined here, so workers get it by value
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    ray.init(
+        num_cpus=2,
+        object_store_memory=200 * 1024**2,
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=False,
+    )
+    yield ray
+    ray.shutdown()
+
+
+def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_path: Path, capsys):
+    spec_path = tiny_spec(tmp_path)
+    out = tmp_path / "sweep"
+    report = run_sweep(make_spec(load_spec(spec_path)), out, progress=False)
+    trials = [f"s6-{config}-seed{seed}" for config in ("baseline", "no_discovery") for seed in (0, 1)]
+    assert sorted(report.ran) == sorted(["s6-baselines", *trials]) and not report.failed
+
+    results = read_csv(out / "results.csv")
+    assert [(r["scenario"], r["config"], r["seed"]) for r in results] == [
+        ("6", config, str(seed)) for config in ("baseline", "no_discovery") for seed in (0, 1)
+    ]
+    for column in ("success_rate", "fires_seen_mean", "fires_seen_sd", "cells_viewed_mean"):
+        assert column in results[0]
+    assert "crash_causes_fire" in results[0] and "train_wall_s" in results[0]
+    for row in results:
+        summary = json.loads((out / "evals" / "s6" / row["config"] / f"seed{row['seed']}.json").read_text())
+        assert float(row["success_rate"]) == summary["success_rate"]
+        assert float(row["cells_viewed_mean"]) == summary["cells_viewed"]["mean"]
+        assert summary["episodes"] == 2 and summary["seed"] == 100
+    run_config = yaml.safe_load((out / "runs" / "s6" / "no_discovery" / "seed1" / "config.yaml").read_text())
+    assert run_config["env_overrides"]["disabled_rewards"] == ["discovery"] and run_config["seed"] == 1
+
+    summary = read_csv(out / "summary.csv")
+    assert [(r["config"], r["seeds"]) for r in summary] == [("baseline", "2"), ("no_discovery", "2")]
+    for row in summary:
+        values = [float(r["cells_viewed_mean"]) for r in results if r["config"] == row["config"]]
+        assert float(row["cells_viewed_mean_iqm"]) == pytest.approx(np.mean(values))  # n = 2: no cut
+        assert float(row["cells_viewed_mean_ci_low"]) <= float(row["cells_viewed_mean_iqm"])
+        assert float(row["cells_viewed_mean_iqm"]) <= float(row["cells_viewed_mean_ci_high"])
+    assert float(summary[0]["success_rate_poi"]) == 0.5
+    assert sorted(p.name for p in (out / "baselines" / "s6").iterdir()) == ["orbit.json", "random.json"]
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]
+    assert "| 6 | no_discovery | 2 |" in (out / "results.md").read_text()
+    assert json.loads((out / "failures.json").read_text()) == []
+
+    finished = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "evals").rglob("*.json")}
+    finished.update({p: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "baselines").rglob("*.json")})
+    capsys.readouterr()
+    assert main(["sweep", "--spec", str(spec_path), "--out", str(out)]) == 0
+    assert "all 5 job(s) already done; nothing to run" in capsys.readouterr().err
+    assert {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in finished} == finished
+    # the grid may grow, but its settings may not change
+    assert main(["sweep", "--spec", str(spec_path), "--out", str(out), "--eval-episodes", "3"]) == 2
+    assert "holds a sweep with other settings (eval_episodes)" in capsys.readouterr().err
+
+
+class FailOn:
+    """A trial runner that fails every attempt of one job (and notes each attempt)."""
+
+    def __init__(self, job: str, marks: Path) -> None:
+        self.job, self.marks = job, marks
+
+    def __call__(self, payload):
+        if payload["name"] == self.job:
+            attempt = len(list(self.marks.glob("attempt-*"))) + 1
+            (self.marks / f"attempt-{attempt}").touch()
+            raise RuntimeError(f"injected failure, attempt {attempt}")
+        return run_payload(payload)
+
+
+def test_a_failing_trial_is_retried_then_reported(local_ray, tmp_path: Path):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    spec = make_spec({**load_spec(tiny_spec(tmp_path)), "configs": ["baseline"], "baselines": []})
+    out = tmp_path / "sweep"
+    lines = io.StringIO()
+    report = run_sweep(spec, out, runner=FailOn("s6-baseline-seed1", marks), stream=lines)
+    assert sorted(p.name for p in marks.iterdir()) == ["attempt-1", "attempt-2"]  # one retry
+    assert report.ran == ["s6-baseline-seed0"]
+    assert report.failed == {"s6-baseline-seed1": "RuntimeError: injected failure, attempt 2"}
+    assert json.loads((out / "failures.json").read_text()) == [
+        {"job": "s6-baseline-seed1", "error": "RuntimeError: injected failure, attempt 2"}
+    ]
+    assert [r["seed"] for r in read_csv(out / "results.csv")] == ["0"]
+    assert read_csv(out / "summary.csv")[0]["seeds"] == "1"
+    progress = lines.getvalue()
+    assert "uavfire sweep: s6-baseline-seed1 failed; retrying" in progress
+    assert "uavfire sweep: 1/2 done (0 before), 0 running, 1 failed, 1 retried, ETA 0s" in progress
+    assert "FAILED s6-baseline-seed1: RuntimeError: injected failure, attempt 2" in progress

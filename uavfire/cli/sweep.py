@@ -1,0 +1,105 @@
+"""``uavfire sweep``: train and evaluate every (scenario, configuration, seed) of a grid as
+Ray Tune trials, then write ``results.csv``, ``summary.csv``, ``results.md`` and the figures.
+
+    uavfire sweep --spec eval/sweep.yaml --out runs/sweep                 # 6 scenarios × 5 seeds
+    uavfire sweep --spec eval/ablation.yaml --out runs/ablation           # 6 × 11 configurations
+    uavfire sweep --scenarios 6 --seeds 2 --configs baseline,no_discovery --episodes 200 --out runs/s6
+    uavfire sweep --spec eval/sweep.yaml --out runs/sweep --address auto  # on a running Ray cluster
+
+Precedence: built-in defaults < ``--spec FILE.yaml`` < flags.  Rerunning the same command
+skips finished trials and resumes interrupted ones (``uavfire.sweep.runner``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from uavfire.errors import UserError
+
+TRAIN_FLAGS = {  # flag attribute → TrainConfig field
+    "episodes": "episodes",
+    "episodes_per_level": "episodes_per_level",
+    "max_steps": "max_steps",
+    "learning_starts": "learning_starts",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--spec", type=Path, help="sweep YAML (eval/sweep.yaml); flags override it")
+    parser.add_argument("--scenarios", help="scenarios, e.g. 1-6 or 1,3,5 (default 1-6)")
+    parser.add_argument(
+        "--seeds", help="a count N (seeds 0..N-1) or a list/range such as 5,6 or 0-4 (default 5)"
+    )
+    parser.add_argument(
+        "--configs",
+        help="baseline, all (the paper's 11) or names such as baseline,no_discovery (default baseline)",
+    )
+    parser.add_argument("--episodes", type=int, help="training episodes per trial (default 1000)")
+    parser.add_argument("--episodes-per-level", type=int, help="episodes per curriculum level (default 200)")
+    parser.add_argument(
+        "--max-steps", type=int, help="episode step limit, training and evaluation (default 300)"
+    )
+    parser.add_argument("--learning-starts", type=int, help="random warm-up transitions (default 20000)")
+    parser.add_argument("--eval-episodes", type=int, help="evaluation episodes per trial (default 500)")
+    parser.add_argument("--eval-seed", type=int, help="evaluation episode k uses seed S + k (default 1000)")
+    parser.add_argument("--out", type=Path, required=True, help="sweep folder (rerun with it to resume)")
+    parser.add_argument(
+        "--address", help="an existing Ray cluster: auto or ray://HOST:PORT (default: local Ray)"
+    )
+    parser.add_argument(
+        "--num-cpus", type=int, help="cores of the local Ray (default: all of this machine's)"
+    )
+    parser.add_argument("--cpus-per-trial", type=float, help="cores each trial reserves (default 1)")
+    parser.add_argument("--max-failures", type=int, help="retries of a failed trial (default 1)")
+    parser.add_argument(
+        "--no-baselines", action="store_true", help="skip the heuristic baselines' evaluation"
+    )
+
+
+def resolve(args: argparse.Namespace):
+    """The validated ``SweepSpec``; user mistakes raise ``UserError`` / ``ValueError``."""
+    from uavfire.sweep.spec import load_spec, make_spec
+
+    data: dict[str, Any] = load_spec(args.spec) if args.spec is not None else {}
+    for flag in (
+        "scenarios",
+        "seeds",
+        "configs",
+        "eval_episodes",
+        "eval_seed",
+        "cpus_per_trial",
+        "max_failures",
+    ):
+        value = getattr(args, flag)
+        if value is not None:
+            data[flag] = value
+    train = dict(data.get("train") or {})
+    for flag, name in TRAIN_FLAGS.items():
+        value = getattr(args, flag)
+        if value is not None:
+            train[name] = value
+    data["train"] = train
+    if args.no_baselines:
+        data["baselines"] = []
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise UserError(f"--num-cpus must be at least 1, got {args.num_cpus}")
+    if args.address is not None and args.num_cpus is not None:
+        raise UserError("--num-cpus sizes a local Ray; a cluster (--address) has its own")
+    return make_spec(data)
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = resolve(args)
+    try:
+        import ray  # noqa: F401
+        from ray import tune  # noqa: F401
+    except ImportError:
+        raise UserError("uavfire sweep needs Ray Tune: pip install -e '.[ray]' (or make setup)") from None
+    from uavfire.sweep.runner import run_sweep
+
+    report = run_sweep(spec, args.out, address=args.address, num_cpus=args.num_cpus)
+    for path in report.written:
+        print(path)
+    return 1 if report.failed or report.unfinished else 0

@@ -1,0 +1,220 @@
+"""What one sweep trial does, in any process (a Ray worker or this one): train, resuming
+from the run folder's checkpoint when there is one, then evaluate as ``uavfire eval``
+does; or evaluate a scenario's heuristic baselines.  Results are written atomically and a
+finished result is never rewritten.
+
+A job is described by a *payload*, a plain mapping built on the driver
+(:func:`train_payload`, :func:`baselines_payload`), so a worker on another machine needs
+the package and the sweep folder (a shared file system), not the driver's files.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from uavfire.evaluation import CRASH_CAUSES, LAST_CURRICULUM_LEVEL, STATISTICS, evaluate, write_json
+from uavfire.sweep.spec import Job, SweepSpec
+
+SUMMARY_KEYS = ("scenario", "policy", "episodes", "seed", "success_rate", "no_avoidable_crash_rate")
+
+
+def run_dir(out: Path, job: Job) -> Path:
+    return Path(out) / "runs" / f"s{job.scenario}" / job.config / f"seed{job.seed}"
+
+
+def eval_path(out: Path, job: Job) -> Path:
+    return Path(out) / "evals" / f"s{job.scenario}" / job.config / f"seed{job.seed}.json"
+
+
+def baseline_path(out: Path, scenario: int, name: str) -> Path:
+    return Path(out) / "baselines" / f"s{scenario}" / f"{name}.json"
+
+
+def read_complete(path: Path, *, scenario: int, episodes: int, seed: int) -> dict[str, Any] | None:
+    """The evaluation summary at ``path`` if it is whole and of these settings, else None."""
+    try:
+        summary = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict) or any(key not in summary for key in SUMMARY_KEYS):
+        return None
+    if (summary["scenario"], summary["episodes"], summary["seed"]) != (scenario, episodes, seed):
+        return None
+    causes = summary.get("crash_causes")
+    if not isinstance(causes, dict) or set(causes) != set(CRASH_CAUSES):
+        return None
+    if any(not isinstance(summary.get(key), dict) or "mean" not in summary[key] for key in STATISTICS):
+        return None
+    return summary
+
+
+def flatten(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The metrics of an evaluation summary as one flat row: ``episodes``, ``eval_seed``,
+    the rates, ``crash_causes_<cause>``, and ``<statistic>_mean`` / ``_sd``."""
+    row: dict[str, Any] = {"episodes": summary["episodes"], "eval_seed": summary["seed"]}
+    for key, value in summary.items():
+        if key in ("scenario", "policy", "episodes", "seed", "sweep"):
+            continue
+        if isinstance(value, dict):
+            row.update({f"{key}_{inner}": item for inner, item in value.items()})
+        else:
+            row[key] = value
+    return row
+
+
+# ---------------------------------------------------------------- payloads (built on the driver)
+def train_payload(spec: SweepSpec, job: Job, out: Path) -> dict[str, Any]:
+    config = spec.trial_config(job.scenario, job.config, job.seed)
+    return {
+        "kind": "train",
+        "name": job.name,
+        "scenario": job.scenario,
+        "config": job.config,
+        "seed": job.seed,
+        "train": config.to_dict(),
+        "run_dir": str(run_dir(out, job).resolve()),
+        "eval_json": str(eval_path(out, job).resolve()),
+        "eval_episodes": spec.eval_episodes,
+        "eval_seed": spec.eval_seed,
+    }
+
+
+def baselines_payload(spec: SweepSpec, job: Job, out: Path) -> dict[str, Any]:
+    config = spec.trial_config(job.scenario, "baseline", 0)
+    return {
+        "kind": "baselines",
+        "name": job.name,
+        "scenario": job.scenario,
+        "baselines": list(spec.baselines),
+        "paths": {name: str(baseline_path(out, job.scenario, name).resolve()) for name in spec.baselines},
+        "env_overrides": {**config.env_overrides, "max_steps": config.max_steps},
+        "num_drones": config.num_drones,
+        "eval_episodes": spec.eval_episodes,
+        "eval_seed": spec.eval_seed,
+    }
+
+
+def payload_done(payload: Mapping[str, Any]) -> bool:
+    """Whether everything the job would write is already there and whole."""
+    settings = {
+        "scenario": payload["scenario"],
+        "episodes": payload["eval_episodes"],
+        "seed": payload["eval_seed"],
+    }
+    if payload["kind"] == "baselines":
+        return all(read_complete(Path(path), **settings) is not None for path in payload["paths"].values())
+    return read_complete(Path(payload["eval_json"]), **settings) is not None
+
+
+# ---------------------------------------------------------------- running (in a worker)
+def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
+    """Run one job; returns its metrics (numbers) for Ray Tune."""
+    if payload["kind"] == "baselines":
+        return _run_baselines(payload)
+    if payload["kind"] == "train":
+        return _run_train(payload)
+    raise ValueError(f"unknown job kind {payload['kind']!r}")
+
+
+def trained_episodes(folder: Path) -> tuple[int, float] | None:
+    """(episodes, training seconds) of the run's latest checkpoint, or None without one."""
+    from uavfire.training.checkpoints import STATE, latest_checkpoint
+
+    checkpoint = latest_checkpoint(folder)
+    if checkpoint is None:
+        return None
+    state = json.loads((checkpoint / STATE).read_text())
+    return int(state["episode"]), float(state["elapsed_s"])
+
+
+def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
+    from uavfire.training.checkpoints import latest_checkpoint
+    from uavfire.training.config import from_mapping
+    from uavfire.training.trainer import Trainer
+
+    scenario = int(payload["scenario"])
+    settings = {"scenario": scenario, "episodes": payload["eval_episodes"], "seed": payload["eval_seed"]}
+    out_json = Path(payload["eval_json"])
+    done = read_complete(out_json, **settings)
+    if done is not None:  # a retry after the evaluation was written: nothing to redo
+        return flatten(done)
+    config = from_mapping(dict(payload["train"]))
+    folder = Path(payload["run_dir"])
+    progress = trained_episodes(folder)
+    if progress is None:
+        if folder.exists():  # an attempt killed before its first checkpoint: start afresh
+            shutil.rmtree(folder)
+        Trainer(config, folder, resume=False).train()
+    elif progress[0] < config.episodes:
+        Trainer(config, folder, resume=True).train()
+    episodes, wall = trained_episodes(folder)
+    model = latest_checkpoint(folder) / "model.zip"
+
+    started = time.perf_counter()
+    summary = _evaluate_model(model, config, payload)
+    summary["sweep"] = {
+        "config": payload["config"],
+        "seed": int(payload["seed"]),
+        "train_episodes": episodes,
+        "train_wall_s": wall,
+        "eval_wall_s": time.perf_counter() - started,
+        "run_dir": str(folder),
+    }
+    write_json(out_json, summary)
+    return flatten(summary)
+
+
+def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str, Any]:
+    """``uavfire eval --checkpoint MODEL``: the trained env, the run's episode length."""
+    from uavfire.training.model_files import load_team_policy, trained_env_overrides
+
+    scenario = int(payload["scenario"])
+    overrides = {**trained_env_overrides(model), "max_steps": config.max_steps}
+    team = load_team_policy(
+        model,
+        scenario,
+        num_drones=config.num_drones,
+        env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+    )
+
+    def factory(env, seed: int):
+        return team
+
+    summary, _ = evaluate(
+        scenario,
+        factory,
+        episodes=int(payload["eval_episodes"]),
+        seed=int(payload["eval_seed"]),
+        num_drones=config.num_drones,
+        overrides=overrides,
+        progress=False,
+        label=f"{payload['config']} seed {payload['seed']}",
+    )
+    return summary
+
+
+def _run_baselines(payload: Mapping[str, Any]) -> dict[str, Any]:
+    scenario = int(payload["scenario"])
+    settings = {"scenario": scenario, "episodes": payload["eval_episodes"], "seed": payload["eval_seed"]}
+    metrics: dict[str, Any] = {}
+    for name in payload["baselines"]:
+        path = Path(payload["paths"][name])
+        summary = read_complete(path, **settings)
+        if summary is None:
+            summary, _ = evaluate(
+                scenario,
+                name,
+                episodes=int(payload["eval_episodes"]),
+                seed=int(payload["eval_seed"]),
+                num_drones=int(payload["num_drones"]),
+                overrides=dict(payload["env_overrides"]),
+                progress=False,
+            )
+            write_json(path, summary)
+        metrics[f"{name}_success_rate"] = summary["success_rate"]
+    return metrics

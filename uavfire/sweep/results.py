@@ -1,0 +1,227 @@
+"""A sweep folder's tables: ``results.csv`` (one row per finished trial), ``summary.csv``
+(per scenario and configuration: IQM over seeds, its 95 % stratified bootstrap interval
+and the probability of improvement over ``baseline``) and ``results.md`` (the README's
+results table, rendered from ``summary.csv`` and the baselines' JSON).
+
+Every trial's evaluation JSON (``DIR/evals/sN/CONFIG/seedS.json``) is the source: the
+tables are rebuilt from them each time, atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from uavfire.fileio import atomic_write_text
+from uavfire.sweep import stats
+from uavfire.sweep.jobs import flatten, read_complete
+from uavfire.sweep.spec import BASELINE_CONFIG, CONFIGS
+
+KEY_COLUMNS = ("scenario", "config", "seed")
+SUMMARY_METRICS = (
+    "success_rate",
+    "fires_seen_mean",
+    "cells_viewed_mean",
+    "success_rate_without_random_crash",
+)
+"""Per (scenario, config): ``<metric>_iqm``, ``_ci_low``, ``_ci_high`` and ``_poi`` (the
+probability that a seed of this configuration beats a seed of ``baseline``).  The last is
+success among the episodes that no random crash (scenario 5) ended."""
+
+
+def _settings(out: Path) -> dict[str, Any]:
+    path = out / "sweep.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no sweep.json in {out}: not a sweep folder")
+    return json.loads(path.read_text())
+
+
+def collect(out: str | Path) -> list[dict[str, Any]]:
+    """One row per whole evaluation JSON under ``DIR/evals``, in (scenario, paper's
+    configuration order, seed) order."""
+    out = Path(out)
+    settings = _settings(out)
+    rows = []
+    for path in sorted((out / "evals").glob("s*/*/seed*.json")):
+        try:
+            scenario = int(path.parent.parent.name[1:])
+            seed = int(path.stem[len("seed") :])
+        except ValueError:
+            continue
+        config = path.parent.name
+        summary = read_complete(
+            path, scenario=scenario, episodes=settings["eval_episodes"], seed=settings["eval_seed"]
+        )
+        if summary is None or config not in CONFIGS:
+            continue
+        row: dict[str, Any] = {"scenario": scenario, "config": config, "seed": seed, **flatten(summary)}
+        episodes, random = summary["episodes"], summary["crash_causes"]["random"]
+        row["success_rate_without_random_crash"] = (
+            summary["success_rate"] * episodes / (episodes - random) if episodes > random else float("nan")
+        )
+        extra = summary.get("sweep", {})
+        for key in ("train_episodes", "train_wall_s", "eval_wall_s"):
+            row[key] = extra.get(key)
+        rows.append(row)
+    rows.sort(key=lambda r: (r["scenario"], CONFIGS.index(r["config"]), r["seed"]))
+    return rows
+
+
+def summarize(rows: list[dict[str, Any]], *, seed: int = stats.SEED) -> list[dict[str, Any]]:
+    """Per (scenario, config) of ``rows``: ``seeds`` and each metric's IQM, CI and PoI."""
+    cells: dict[tuple[int, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        cells.setdefault((row["scenario"], row["config"]), []).append(row)
+    summary = []
+    for (scenario, config), members in sorted(cells.items(), key=lambda c: (c[0][0], CONFIGS.index(c[0][1]))):
+        baseline = cells.get((scenario, BASELINE_CONFIG))
+        entry: dict[str, Any] = {"scenario": scenario, "config": config, "seeds": len(members)}
+        for metric in SUMMARY_METRICS:
+            values = [float(r[metric]) for r in members if _finite(r.get(metric))]
+            if values:
+                centre, low, high = stats.iqm_ci(values, seed=seed)
+            else:
+                centre = low = high = float("nan")
+            entry[f"{metric}_iqm"], entry[f"{metric}_ci_low"], entry[f"{metric}_ci_high"] = centre, low, high
+            reference = [float(r[metric]) for r in baseline or () if _finite(r.get(metric))]
+            poi = (
+                stats.probability_of_improvement(values, reference) if values and reference else float("nan")
+            )
+            entry[f"{metric}_poi"] = poi
+        summary.append(entry)
+    return summary
+
+
+def _finite(value: Any) -> bool:
+    try:
+        return value is not None and value != "" and math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def summary_columns() -> list[str]:
+    columns = ["scenario", "config", "seeds"]
+    for metric in SUMMARY_METRICS:
+        columns += [f"{metric}_{suffix}" for suffix in ("iqm", "ci_low", "ci_high", "poi")]
+    return columns
+
+
+def _csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if _is_nan(v) else v) for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def _is_nan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
+
+
+def write_tables(out: str | Path) -> list[Path]:
+    """(Re)write ``results.csv``, ``summary.csv`` and ``results.md`` of the sweep in ``out``."""
+    out = Path(out)
+    rows = collect(out)
+    columns = list(KEY_COLUMNS)
+    for row in rows:
+        columns += [key for key in row if key not in columns]
+    atomic_write_text(out / "results.csv", _csv_text(rows, columns))
+    atomic_write_text(out / "summary.csv", _csv_text(summarize(rows), summary_columns()))
+    return [out / "results.csv", out / "summary.csv", write_markdown(out)]
+
+
+# ---------------------------------------------------------------- reading back
+def read_summary(out: str | Path) -> list[dict[str, Any]]:
+    """``DIR/summary.csv`` as rows of numbers (blank cells: nan)."""
+    path = Path(out) / "summary.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no summary.csv in {out}: run uavfire sweep first")
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    parsed = []
+    for row in rows:
+        entry: dict[str, Any] = {"scenario": int(row["scenario"]), "config": row["config"]}
+        entry["seeds"] = int(row["seeds"])
+        for key, value in row.items():
+            if key not in entry:
+                entry[key] = float(value) if value != "" else float("nan")
+        parsed.append(entry)
+    return parsed
+
+
+def read_baselines(out: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
+    """Scenario → baseline name → its evaluation summary (``DIR/baselines/sN/NAME.json``)."""
+    found: dict[int, dict[str, dict[str, Any]]] = {}
+    for path in sorted(Path(out).glob("baselines/s*/*.json")):
+        try:
+            scenario = int(path.parent.name[1:])
+            summary = json.loads(path.read_text())
+        except (ValueError, OSError):
+            continue
+        if isinstance(summary, dict) and "success_rate" in summary:
+            found.setdefault(scenario, {})[path.stem] = summary
+    return found
+
+
+# ---------------------------------------------------------------- the README table
+def _interval(row: dict[str, Any], metric: str, scale: float, digits: int, unit: str = "") -> str:
+    centre = row[f"{metric}_iqm"]
+    if math.isnan(centre):
+        return "–"
+    low, high = row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]
+    text = f"{centre * scale:.{digits}f}{unit}"
+    if math.isnan(low):
+        return text
+    return f"{text} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
+
+
+def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str, dict[str, Any]]]) -> str:
+    """The README's results table: per scenario and configuration the IQM over seeds with
+    its 95 % CI in brackets, the probability of improvement over ``baseline``, and the best
+    heuristic baseline (by success, then cells viewed)."""
+    lines = [
+        "| scenario | configuration | seeds | success, IQM [95 % CI] | success without random crash "
+        "| fires seen | cells viewed | P(beats baseline), success | best heuristic: success, fires, cells |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in summary:
+        heuristics = baselines.get(row["scenario"], {})
+        best = "–"
+        if heuristics:
+            name, top = max(
+                heuristics.items(),
+                key=lambda item: (item[1]["success_rate"], item[1]["cells_viewed"]["mean"] or 0.0),
+            )
+            best = (
+                f"{name}: {100 * top['success_rate']:.1f} %, {top['fires_seen']['mean']:.1f}, "
+                f"{top['cells_viewed']['mean']:.0f}"
+            )
+        poi = row["success_rate_poi"]
+        lines.append(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |".format(
+                row["scenario"],
+                row["config"],
+                row["seeds"],
+                _interval(row, "success_rate", 100, 1, " %"),
+                _interval(row, "success_rate_without_random_crash", 100, 1, " %"),
+                _interval(row, "fires_seen_mean", 1, 1),
+                _interval(row, "cells_viewed_mean", 1, 0),
+                "–" if math.isnan(poi) else f"{poi:.2f}",
+                best,
+            )
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(out: str | Path) -> Path:
+    """``DIR/results.md``: :func:`markdown_table` of ``DIR/summary.csv``."""
+    out = Path(out)
+    path = out / "results.md"
+    text = markdown_table(read_summary(out), read_baselines(out))
+    atomic_write_text(path, text)
+    return path

@@ -1,0 +1,323 @@
+"""The sweep's driver: every pending job of a :class:`~uavfire.sweep.spec.SweepSpec` as one
+Ray Tune trial, on a local Ray or an existing cluster, then the tables and figures.
+
+- **Skip, resume, retry.**  A job whose results are already whole is not submitted; a
+  training interrupted earlier resumes from its run folder's checkpoint
+  (``uavfire.sweep.jobs``); a trial that fails is retried ``max_failures`` times (Ray Tune's
+  ``FailureConfig``), then reported in ``DIR/failures.json`` and on stderr, and the others
+  carry on.
+- **One sweep per folder**: an OS lock on ``DIR/.lock``; ``DIR/sweep.json`` keeps the
+  settings every result depends on, and a rerun with other settings is refused.
+- **On a cluster** (``address``) the trials run unchanged; ``DIR`` must then be on a file
+  system every node sees, and every node needs this package installed.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from uavfire.errors import UserError
+from uavfire.fileio import atomic_write_text
+from uavfire.sweep.jobs import baselines_payload, payload_done, run_payload, train_payload
+from uavfire.sweep.spec import SweepSpec
+from uavfire.training.checkpoints import RunLock
+
+OBJECT_STORE_BYTES = 200 * 1024**2
+"""A local Ray's object store: the trials pass only small payloads and metrics."""
+PROGRESS_EVERY_S = 60.0
+
+
+class SweepLock(RunLock):
+    """``flock`` on ``DIR/.lock``: two sweeps can never share a folder."""
+
+    def busy(self, pid: str) -> Exception:
+        return UserError(
+            f"{self.path.parent} is in use by another uavfire sweep (pid {pid}); use another --out"
+        )
+
+
+@dataclass
+class SweepReport:
+    """What one invocation did."""
+
+    out: Path
+    ran: list[str] = field(default_factory=list)
+    """Jobs that finished in this invocation."""
+    skipped: list[str] = field(default_factory=list)
+    """Jobs whose results were already whole."""
+    failed: dict[str, str] = field(default_factory=dict)
+    """Job → one-line error, after its retries."""
+    unfinished: list[str] = field(default_factory=list)
+    """Jobs stopped before they finished (a rerun resumes them)."""
+    written: list[Path] = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    *,
+    address: str | None = None,
+    num_cpus: int | None = None,
+    runner: Callable[[Mapping[str, Any]], dict[str, Any]] = run_payload,
+    progress: bool = True,
+    stream: TextIO | None = None,
+    figures: bool = True,
+) -> SweepReport:
+    """Run every pending job of ``spec`` into ``out`` and rewrite the tables and figures.
+
+    ``address``: an existing Ray cluster (``auto``, ``ray://host:port``); None starts a local
+    Ray on ``num_cpus`` cores (default: all) unless this process is connected already.
+    ``runner(payload) -> metrics`` runs one job in a worker (default
+    :func:`uavfire.sweep.jobs.run_payload`; a test passes one that fails on purpose).
+    ``progress``: the progress lines, on ``stream`` (default stderr)."""
+    stream = (stream or sys.stderr) if progress else None
+    out = Path(out).resolve()
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    lock = SweepLock(out)
+    try:
+        lock.acquire()
+    except UserError:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    started = time.perf_counter()
+    report = SweepReport(out)
+    trials_started = False
+    try:
+        _check_settings(spec, out)
+        payloads = {}
+        for job in spec.jobs():
+            build = baselines_payload if job.kind == "baselines" else train_payload
+            payloads[job.name] = build(spec, job, out)
+        pending = {name: p for name, p in payloads.items() if not payload_done(p)}
+        report.skipped = [name for name in payloads if name not in pending]
+        if pending:
+            started_ray = connect(address, num_cpus)
+            trials_started = True
+            _say(stream, f"{len(pending)} job(s) to run, {len(report.skipped)} already done")
+            _run_trials(spec, out, pending, report, started_ray, runner, stream)
+        else:
+            _say(stream, f"all {len(payloads)} job(s) already done; nothing to run")
+        failures = [{"job": name, "error": error} for name, error in report.failed.items()]
+        atomic_write_text(out / "failures.json", json.dumps(failures, indent=2) + "\n")
+        from uavfire.sweep.results import write_tables
+
+        report.written = write_tables(out)
+        if figures:
+            from uavfire.viz.sweep_figures import make_sweep_figures
+
+            report.written += make_sweep_figures(out)
+    except BaseException:
+        if created and not trials_started:  # a start that fails leaves no folder behind
+            lock.release()
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        lock.release()
+    report.wall_s = time.perf_counter() - started
+    for name, error in report.failed.items():
+        _say(stream, f"FAILED {name}: {error}")
+    unfinished = f", {len(report.unfinished)} unfinished (rerun to resume)" if report.unfinished else ""
+    _say(
+        stream,
+        f"done in {_duration(report.wall_s)}: {len(report.ran)} ran, {len(report.skipped)} skipped, "
+        f"{len(report.failed)} failed{unfinished}; results in {out}",
+    )
+    return report
+
+
+def _check_settings(spec: SweepSpec, out: Path) -> None:
+    """Refuse a folder whose earlier results were made with other settings; record ours."""
+    path = out / "sweep.json"
+    ours = spec.settings()
+    if path.is_file():
+        try:
+            theirs = json.loads(path.read_text())
+        except ValueError:
+            raise UserError(f"{path} is not valid JSON: not a sweep folder, or a damaged one") from None
+        changed = [key for key in ("eval_episodes", "eval_seed") if theirs.get(key) != ours[key]]
+        recorded = theirs.get("train", {})
+        for scenario, config in ours["train"].items():
+            before = recorded.get(scenario, {})
+            # fields a newer uavfire added are not in the record: only recorded values must match
+            fields = sorted(k for k in before if k in config and before[k] != config[k])
+            if fields:
+                changed.append(f"scenario {scenario} training: {', '.join(fields)}")
+        if changed:
+            raise UserError(
+                f"{out} holds a sweep with other settings ({'; '.join(changed)}); "
+                "rerun it with its own settings or pick another --out"
+            )
+        ours["train"] = {**recorded, **ours["train"]}
+    atomic_write_text(path, json.dumps(ours, indent=2, sort_keys=True) + "\n")
+
+
+def _trainable(config: dict[str, Any], table: dict[str, dict[str, Any]], runner: Callable) -> dict:
+    """A Ray Tune function trainable: the job named in ``config`` (its final result is the return)."""
+    return runner(table[config["job"]])
+
+
+def connect(address: str | None, num_cpus: int | None) -> bool:
+    """Connect this process to Ray; True when it started (and must shut down) a local one."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
+    if address is None:
+        ray.init(num_cpus=num_cpus or os.cpu_count(), object_store_memory=OBJECT_STORE_BYTES, **quiet)
+        return True
+    try:
+        ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+    except (ConnectionError, RuntimeError, ValueError) as error:
+        raise UserError(f"cannot connect to the Ray cluster at {address!r}: {error}") from None
+    return True
+
+
+def _run_trials(
+    spec: SweepSpec,
+    out: Path,
+    pending: dict[str, dict[str, Any]],
+    report: SweepReport,
+    started_ray: bool,
+    runner: Callable,
+    stream: TextIO | None,
+) -> None:
+    """Run ``pending`` as Ray Tune trials; shut Ray down after if this sweep started it."""
+    import ray
+    from ray import tune
+
+    previous_output = os.environ.get("RAY_AIR_NEW_OUTPUT")
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # Ray's own tables off: the progress line says it
+    tune_log = logging.getLogger("ray.tune")
+    previous_level = tune_log.level
+    tune_log.setLevel(logging.CRITICAL)  # each failure is reported once, below, and in failures.json
+    try:
+        trainable = tune.with_resources(
+            tune.with_parameters(_trainable, table=pending, runner=runner), {"cpu": spec.cpus_per_trial}
+        )
+        tuner = tune.Tuner(
+            trainable,
+            param_space={"job": tune.grid_search(list(pending))},
+            tune_config=tune.TuneConfig(
+                trial_name_creator=_trial_name, trial_dirname_creator=_trial_name, reuse_actors=False
+            ),
+            run_config=tune.RunConfig(
+                name=f"sweep-{time.strftime('%Y%m%d-%H%M%S')}",
+                storage_path=str(out / "ray"),
+                verbose=0,
+                failure_config=tune.FailureConfig(max_failures=spec.max_failures),
+                callbacks=[_progress(len(pending), len(report.skipped), stream)],
+            ),
+        )
+        errors = {}
+        for result in tuner.fit():
+            if result.error is not None:
+                errors[result.config["job"]] = _one_line(result.error)
+        for name, payload in pending.items():  # what the files say, not what Ray returned
+            if payload_done(payload):
+                report.ran.append(name)
+            elif name in errors:
+                report.failed[name] = errors[name]
+            else:  # stopped (Ctrl-C) before it finished
+                report.unfinished.append(name)
+    finally:
+        tune_log.setLevel(previous_level)
+        if previous_output is None:
+            os.environ.pop("RAY_AIR_NEW_OUTPUT", None)
+        else:
+            os.environ["RAY_AIR_NEW_OUTPUT"] = previous_output
+        if started_ray:
+            ray.shutdown()
+
+
+def _trial_name(trial: Any) -> str:
+    return str(trial.config["job"])
+
+
+def _one_line(error: BaseException) -> str:
+    """The original exception of a Ray trial error as ``Type: message``."""
+    cause = getattr(error, "cause", None) or error
+    text = str(cause).strip().splitlines()
+    return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
+
+
+def _progress(total: int, skipped: int, stream: TextIO | None):
+    from ray import tune
+
+    class Progress(tune.Callback):
+        """One line per event (and every minute): done, running, failed, ETA."""
+
+        def __init__(self) -> None:
+            self.started = time.perf_counter()
+            self.last = 0.0
+            self.running: set[str] = set()
+            self.done = 0
+            self.failed = 0
+            self.retried = 0
+
+        def line(self) -> str:
+            elapsed = time.perf_counter() - self.started
+            left = total - self.done - self.failed
+            eta = _duration(elapsed / self.done * left) if self.done and left else "–"
+            if not left:
+                eta = "0s"
+            retried = f", {self.retried} retried" if self.retried else ""
+            return (
+                f"{self.done + skipped}/{total + skipped} done ({skipped} before), "
+                f"{len(self.running)} running, {self.failed} failed{retried}, ETA {eta}"
+            )
+
+        def show(self) -> None:
+            self.last = time.perf_counter()
+            _say(stream, self.line())
+
+        def on_trial_start(self, iteration, trials, trial, **info):
+            self.running.add(trial.config["job"])
+            self.show()
+
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            self.running.discard(trial.config["job"])
+            self.done += 1
+            self.show()
+
+        def on_trial_recover(self, iteration, trials, trial, **info):
+            self.running.discard(trial.config["job"])
+            self.retried += 1
+            _say(stream, f"{trial.config['job']} failed; retrying")
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            self.running.discard(trial.config["job"])
+            self.failed += 1
+            self.show()
+
+        def on_step_end(self, iteration, trials, **info):
+            if time.perf_counter() - self.last >= PROGRESS_EVERY_S:
+                self.show()
+
+    return Progress()
+
+
+def _say(stream: TextIO | None, text: str) -> None:
+    if stream is not None:
+        print(f"uavfire sweep: {text}", file=stream, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours}h{minutes:02d}m"
+    return f"{minutes}m{secs:02d}s" if minutes else f"{secs}s"

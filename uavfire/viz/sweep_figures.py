@@ -1,0 +1,135 @@
+"""A sweep's figures (``uavfire sweep``, ``uavfire figures sweep DIR``), into ``DIR/figures/``
+from ``DIR/summary.csv`` and the baselines' JSON:
+
+- ``fig6_sN.png``: the paper's Figure 6 for scenario N: per configuration, grouped bars of
+  fires detected (left axis) and tiles (cells) viewed (right axis), IQM over seeds with
+  the 95 % bootstrap interval as error bars.
+- ``fig6_sheet.png``: the same for every scenario of the sweep, a 2 × 3 sheet.
+- ``success_sN.png``: success IQM per configuration with its interval, and each heuristic
+  baseline's success as a horizontal line; ``success_sheet.png`` the 2 × 3 sheet.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavfire.viz.figures import _save
+
+FIRES_COLOUR = "tab:orange"
+CELLS_COLOUR = "tab:blue"
+BASELINE_STYLES = {"random": (":", "tab:gray"), "lawnmower": ("--", "tab:purple"), "orbit": ("-.", "tab:red")}
+
+
+def _error(rows: list[dict[str, Any]], metric: str, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(values, 2 × n error bar lengths; 0 where the interval is unknown)."""
+    centre = np.array([row[f"{metric}_iqm"] for row in rows], dtype=np.float64) * scale
+    low = np.array([row[f"{metric}_ci_low"] for row in rows], dtype=np.float64) * scale
+    high = np.array([row[f"{metric}_ci_high"] for row in rows], dtype=np.float64) * scale
+    below = np.where(np.isfinite(low), np.maximum(centre - low, 0.0), 0.0)
+    above = np.where(np.isfinite(high), np.maximum(high - centre, 0.0), 0.0)
+    return np.nan_to_num(centre), np.vstack([below, above])
+
+
+def _labels(rows: list[dict[str, Any]]) -> list[str]:
+    return [row["config"].replace("no_", "−") for row in rows]
+
+
+def draw_fig6(axis, rows: list[dict[str, Any]], scenario: int) -> None:
+    """Grouped bars of fires seen and cells viewed per configuration on ``axis`` (+ a twin)."""
+    if not rows:
+        _empty(axis, f"scenario {scenario}")
+        return
+    x = np.arange(len(rows))
+    width = 0.38
+    fires, fires_err = _error(rows, "fires_seen_mean")
+    cells, cells_err = _error(rows, "cells_viewed_mean")
+    twin = axis.twinx()
+    axis.bar(
+        x - width / 2, fires, width, yerr=fires_err, capsize=2, color=FIRES_COLOUR, label="fires detected"
+    )
+    twin.bar(x + width / 2, cells, width, yerr=cells_err, capsize=2, color=CELLS_COLOUR, label="tiles viewed")
+    axis.set_ylabel("fires detected", color=FIRES_COLOUR)
+    twin.set_ylabel("tiles viewed", color=CELLS_COLOUR)
+    axis.set_ylim(0, _top(fires, fires_err))  # headroom for the legend
+    twin.set_ylim(0, _top(cells, cells_err))
+    axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
+    seeds = sorted({row["seeds"] for row in rows})
+    axis.set_title(f"scenario {scenario} (IQM over {'/'.join(map(str, seeds))} seeds, 95 % CI)")
+    handles = axis.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
+    axis.legend(handles, ["fires detected", "tiles viewed"], fontsize=7, loc="upper right", ncol=2)
+
+
+def _top(values: np.ndarray, error: np.ndarray) -> float:
+    return 1.25 * max(float(np.max(values + error[1])), 1e-9)
+
+
+def _empty(axis, title: str) -> None:
+    axis.set_title(title)
+    axis.set_xticks([])
+    axis.set_yticks([])
+    axis.text(0.5, 0.5, "no trials", ha="center", va="center", transform=axis.transAxes)
+
+
+def draw_success(axis, rows: list[dict[str, Any]], scenario: int, baselines: dict[str, dict]) -> None:
+    """Success IQM (%) per configuration with its interval; heuristic baselines as lines."""
+    if not rows and not baselines:
+        _empty(axis, f"scenario {scenario}: success")
+        return
+    axis.set_title(f"scenario {scenario}: success (IQM over seeds, 95 % CI)")
+    axis.set_ylim(-2, 105)
+    axis.set_ylabel("success (%)")
+    if rows:
+        x = np.arange(len(rows))
+        success, error = _error(rows, "success_rate", 100.0)
+        axis.bar(x, success, 0.6, yerr=error, capsize=3, color="tab:green", label="trained")
+        axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
+    else:
+        axis.set_xticks([])
+    for name, summary in sorted(baselines.items()):
+        rate = 100.0 * float(summary["success_rate"])
+        style, colour = BASELINE_STYLES.get(name, ("-", "black"))
+        axis.axhline(rate, color=colour, ls=style, lw=1.5, label=f"{name} {rate:.1f} %")
+    axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+
+
+def make_sweep_figures(out: str | Path) -> list[Path]:
+    """Draw every figure of the sweep in ``out``; returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uavfire.sweep.results import read_baselines, read_summary
+
+    out = Path(out)
+    summary = read_summary(out)
+    baselines = read_baselines(out)
+    folder = out / "figures"
+    folder.mkdir(exist_ok=True)
+    scenarios = sorted({row["scenario"] for row in summary} | set(baselines))
+    by_scenario = {s: [row for row in summary if row["scenario"] == s] for s in scenarios}
+    written = []
+    for scenario in scenarios:
+        rows = by_scenario[scenario]
+        if rows:
+            figure, axis = plt.subplots(figsize=(max(5.0, 0.55 * len(rows) + 3.0), 4.0))
+            draw_fig6(axis, rows, scenario)
+            written.append(_save(figure, folder / f"fig6_s{scenario}.png"))
+        figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
+        draw_success(axis, rows, scenario, baselines.get(scenario, {}))
+        written.append(_save(figure, folder / f"success_s{scenario}.png"))
+    if scenarios:
+        for name, draw in (("fig6_sheet", "fig6"), ("success_sheet", "success")):
+            figure, axes = plt.subplots(2, 3, figsize=(18, 9))
+            for index, axis in enumerate(axes.ravel()):
+                scenario = index + 1
+                rows = by_scenario.get(scenario, [])
+                if draw == "fig6":
+                    draw_fig6(axis, rows, scenario)
+                else:
+                    draw_success(axis, rows, scenario, baselines.get(scenario, {}))
+            written.append(_save(figure, folder / f"{name}.png"))
+    return written
