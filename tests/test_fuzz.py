@@ -192,13 +192,13 @@ def stopped(monkeypatch, tmp_path):
 
     import uavfire.benchmark
     import uavfire.cli.eval
-    import uavfire.viz.render
     import uavfire.viz.scenario_figures
+    import uavfire.viz.video
     from uavfire.training.trainer import Trainer
 
     monkeypatch.setattr(Trainer, "_make_env", _stop)
     monkeypatch.setattr(uavfire.cli.eval, "evaluate", _stop)
-    monkeypatch.setattr(uavfire.viz.render, "record_episodes", _stop)
+    monkeypatch.setattr(uavfire.viz.video, "record_episodes", _stop)
     monkeypatch.setattr(uavfire.viz.scenario_figures, "write_scenario_figures", _stop)
     monkeypatch.setattr(uavfire.benchmark, "run_bench", _stop)
     monkeypatch.chdir(tmp_path)

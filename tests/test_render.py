@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from uavfire.cli import main
-from uavfire.viz import render
+from uavfire.viz import glbackend, render, video
 from uavfire.viz.glbackend import BACKENDS, default_backend, library_missing
 
 SMALL = {"width": 160, "height": 120}
@@ -33,7 +33,7 @@ def changed_pixels(before: np.ndarray, after: np.ndarray, below_row: int = 40) -
 
 
 def test_mp4_reads_back_with_frame_count_and_size(tmp_path):
-    path = render.record_episodes(
+    path = video.record_episodes(
         1,
         towards_centre,
         tmp_path / "clip.mp4",
@@ -49,7 +49,7 @@ def test_mp4_reads_back_with_frame_count_and_size(tmp_path):
 
 
 def test_episodes_follow_each_other(tmp_path):
-    path = render.record_episodes(
+    path = video.record_episodes(
         6, towards_centre, tmp_path / "two.mp4", episodes=2, steps=2, width=96, height=64
     )
     assert iio.imread(path).shape == (6, 64, 96, 3)
@@ -73,9 +73,9 @@ def test_env_render_hooks_keep_trails_and_frames_change(make_env):
 def test_fires_glow_orange_red_and_parked_fires_stay_invisible(make_env):
     env = make_env(6, seed=0)  # one fire of radius 2.5 at the centre
     env.reset(seed=0)
-    renderer = render.SceneRenderer(env, overlay=False, **SMALL)
+    renderer = render.SceneRenderer(env.physics, **SMALL)
     try:
-        frame = renderer.render("top")
+        frame = renderer.render("top", env.overlay())
         red, green, blue = frame[60, 80].astype(int)  # the fire's top, in the middle of the top view
         assert red > 200 and red > green + 60 and green > blue, (red, green, blue)
         scene = renderer._renderer.scene
@@ -95,14 +95,16 @@ def test_fires_glow_orange_red_and_parked_fires_stay_invisible(make_env):
 def test_overlay_names_scenario_step_and_progress(make_env):
     env = make_env(5, seed=0)
     env.reset(seed=0)
-    renderer = render.SceneRenderer(env, **SMALL)
+    renderer = render.SceneRenderer(env.physics, **SMALL)
     try:
-        lines = renderer.overlay_lines()
+        overlay = env.overlay()
+        lines = overlay.lines
         assert lines[0].startswith("Scenario 5")
         assert "step 0/300" in lines[1]
         assert "fires seen" in lines[2] and "/20" in lines[2] and "tiles viewed" in lines[2]
-        plain = renderer.render("overview", overlay_lines=[])
-        written = renderer.render("overview")
+        assert overlay.fire_centres.shape == (20, 2)
+        plain = renderer.render("overview", render.Overlay(fire_centres=overlay.fire_centres))
+        written = renderer.render("overview", overlay)
         assert np.abs(written.astype(float) - plain.astype(float))[:30, :80].mean() > 5.0
     finally:
         renderer.close()
@@ -110,7 +112,7 @@ def test_overlay_names_scenario_step_and_progress(make_env):
 
 def test_bad_sizes_and_cameras_are_errors(tmp_path, make_env):
     with pytest.raises(ValueError, match="even"):
-        render.record_episodes(1, towards_centre, tmp_path / "odd.mp4", steps=1, width=161, height=120)
+        video.record_episodes(1, towards_centre, tmp_path / "odd.mp4", steps=1, width=161, height=120)
     env = make_env(1)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="unknown camera"):
@@ -121,10 +123,10 @@ def test_bad_sizes_and_cameras_are_errors(tmp_path, make_env):
 def test_policies_by_name():
     obs = np.zeros((2, 58), dtype=np.float32)
     for name in ("random", "lawnmower", "orbit"):
-        actions = np.asarray(render.make_policy(name, scenario=6, seed=0)(obs))
+        actions = np.asarray(video.make_policy(name, scenario=6, seed=0)(obs))
         assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0), name
     with pytest.raises(ValueError, match="unknown policy"):
-        render.make_policy("spiral", scenario=1)
+        video.make_policy("spiral", scenario=1)
 
 
 def test_cli_render_and_its_errors(tmp_path, capsys):
@@ -160,26 +162,27 @@ def test_default_backend_is_one_that_loads():
 
 
 def test_no_backend_names_the_missing_packages(monkeypatch):
-    monkeypatch.setattr(render, "_backend_checked", None)
-    monkeypatch.setattr(render, "bound_backend", lambda: "egl")
-    monkeypatch.setattr(render, "_try_current_backend", lambda: "ImportError: libEGL.so.1 not found")
-    monkeypatch.setattr(render, "library_missing", lambda backend: f"lib{backend} not found")
-    monkeypatch.setattr(render, "probe_backend", lambda backend: "its library does not load: libOSMesa.so.8")
+    monkeypatch.setattr(glbackend, "_backend_checked", None)
+    monkeypatch.setattr(glbackend, "bound_backend", lambda: "egl")
+    monkeypatch.setattr(glbackend, "_try_current_backend", lambda: "ImportError: libEGL.so.1 not found")
+    monkeypatch.setattr(glbackend, "library_missing", lambda backend: f"lib{backend} not found")
+    osmesa_missing = "its library does not load: libOSMesa.so.8"
+    monkeypatch.setattr(glbackend, "probe_backend", lambda backend: osmesa_missing)
     with pytest.raises(render.GLBackendError) as caught:
-        render.ensure_gl_backend()
+        glbackend.ensure_gl_backend()
     message = str(caught.value)
     assert "libegl1" in message and "libegl-mesa0" in message and "libosmesa6" in message
     assert "apt-get install" in message
 
 
 def test_a_working_fallback_is_named(monkeypatch):
-    monkeypatch.setattr(render, "_backend_checked", None)
-    monkeypatch.setattr(render, "bound_backend", lambda: "egl")
-    monkeypatch.setattr(render, "_try_current_backend", lambda: "RuntimeError: no EGL device")
-    monkeypatch.setattr(render, "library_missing", lambda backend: None)
-    monkeypatch.setattr(render, "probe_backend", lambda backend: None)
+    monkeypatch.setattr(glbackend, "_backend_checked", None)
+    monkeypatch.setattr(glbackend, "bound_backend", lambda: "egl")
+    monkeypatch.setattr(glbackend, "_try_current_backend", lambda: "RuntimeError: no EGL device")
+    monkeypatch.setattr(glbackend, "library_missing", lambda backend: None)
+    monkeypatch.setattr(glbackend, "probe_backend", lambda backend: None)
     with pytest.raises(render.GLBackendError, match="MUJOCO_GL=osmesa"):
-        render.ensure_gl_backend()
+        glbackend.ensure_gl_backend()
 
 
 @pytest.mark.skipif(library_missing("osmesa") is None, reason="OSMesa is installed here, so it works")
@@ -225,7 +228,7 @@ def test_checkpoint_renders(tmp_path):
     policy = load_team_policy(tmp_path / "model", scenario=1, trust_pickle=True)  # the .zip found
     actions = policy(np.zeros((2, 58), np.float32))
     assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
-    path = render.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, width=64, height=48)
+    path = video.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, width=64, height=48)
     assert iio.imread(path).shape == (3, 48, 64, 3)
     with pytest.raises(ValueError, match="cannot read model"):
         (tmp_path / "broken.zip").write_bytes(b"not a zip")

@@ -350,18 +350,18 @@ def _into_the_fire(obs):
 def test_render_fills_its_steps_with_the_next_episode_and_says_why(tmp_path: Path, caplog):
     import imageio.v3 as iio
 
-    from uavfire.viz import render
+    from uavfire.viz import video
 
     small = {"width": 64, "height": 48, "env_overrides": {"crash_probability": 0.0}}
-    caplog.set_level("INFO", logger="uavfire.viz.render")
-    path = render.record_episodes(6, _into_the_fire, tmp_path / "on.mp4", steps=14, **small)
+    caplog.set_level("INFO", logger="uavfire.viz.video")
+    path = video.record_episodes(6, _into_the_fire, tmp_path / "on.mp4", steps=14, **small)
     ends = [r.getMessage() for r in caplog.records if "ended: crash (fire) at step" in r.getMessage()]
     assert ends and "continues the video" in ends[0]
     resets = 1 + sum("continues the video" in message for message in ends)
     assert len(iio.imread(path)) == 14 + resets  # every step, and a frame at each reset
     first = int(ends[0].split("at step ")[1].split(";")[0])
     caplog.clear()
-    path = render.record_episodes(
+    path = video.record_episodes(
         6, _into_the_fire, tmp_path / "stop.mp4", steps=14, stop_at_episode_end=True, **small
     )
     assert len(iio.imread(path)) == first + 1
@@ -374,12 +374,12 @@ def test_render_says_when_the_step_limit_ends_an_episode(tmp_path: Path, caplog)
     import imageio.v3 as iio
     import numpy as np
 
-    from uavfire.viz import render
+    from uavfire.viz import video
 
-    caplog.set_level("INFO", logger="uavfire.viz.render")
+    caplog.set_level("INFO", logger="uavfire.viz.video")
     hover = lambda obs: np.zeros((len(obs), 3), dtype=np.float32)  # noqa: E731
     overrides = {"max_steps": 3, "crash_probability": 0.0}
-    path = render.record_episodes(
+    path = video.record_episodes(
         1, hover, tmp_path / "v.mp4", steps=5, width=64, height=48, env_overrides=overrides
     )
     assert len(iio.imread(path)) == 5 + 2

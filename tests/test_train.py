@@ -108,12 +108,12 @@ def test_resume_continues_the_curriculum_and_normaliser(tmp_path: Path):
 
 
 def test_plain_td3_and_video_failure_keep_the_run(tmp_path: Path, monkeypatch):
-    import uavfire.viz.render
+    import uavfire.viz.video
 
     def broken(*args, **kwargs):
         raise RuntimeError("no GL here")
 
-    monkeypatch.setattr(uavfire.viz.render, "record_episodes", broken)
+    monkeypatch.setattr(uavfire.viz.video, "record_episodes", broken)
     out = tmp_path / "run"
     args = ["train", "--scenario", "6", "--max-steps", "10", "--learning-starts", "20", "--episodes", "2"]
     assert main([*args, "--no-ape2", "--config", str(tiny_config(tmp_path)), "--out", str(out)]) == 0

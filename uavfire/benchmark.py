@@ -379,15 +379,15 @@ def measure_render(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     width, height = RENDER_SIZE
-    with SceneRenderer(env, width=width, height=height) as renderer:
-        renderer.render()  # context and first upload out of the timing
+    with SceneRenderer(env.physics, width=width, height=height) as renderer:
+        renderer.render("overview", env.overlay())  # context and first upload out of the timing
         elapsed = 0.0
         for _ in range(sizes.frames):
             _, _, terminated, truncated, _ = env.step(_gentle(rng, env.num_drones))
             if terminated or truncated:
                 env.reset()
             started = time.perf_counter()
-            frame = renderer.render()
+            frame = renderer.render("overview", env.overlay())
             elapsed += time.perf_counter() - started
         if frame.shape[:2] != (height, width):
             drawn = f"{frame.shape[1]} x {frame.shape[0]}"

@@ -250,12 +250,31 @@ class FireTeamEnv:
         self.task.reward.load_state_dict(state["reward"])
         self.set_curriculum_level(state["curriculum_level"])
 
+    def overlay(self):
+        """What a frame shows beyond the scene (``uavfire.viz.render.Overlay``): scenario,
+        step, the team's fires seen and tiles viewed, the crash cause; the lit fires."""
+        from uavfire.viz.render import Overlay
+
+        task = self.task
+        lit = int(task.fires.lit.sum())
+        tiles_total = int(np.prod(task.reward.grid.shape))
+        lines = [
+            f"Scenario {self.scenario.number}: {self.scenario.name}",
+            f"step {task.step_count}/{self.config.max_steps}",
+            f"fires seen {task.fires_seen}/{lit}   tiles viewed {task.tiles_viewed}/{tiles_total}",
+        ]
+        if task.crash is not None:
+            lines.append(f"crash: {task.crash}")
+        return Overlay(tuple(lines), task.fires.lit_centres().copy(), float(task.fires.radius))
+
     def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
         from uavfire.viz.render import SceneRenderer
 
         if self._renderer is None or self._renderer.size != (width, height):
-            self._renderer = SceneRenderer(self, width=width, height=height)
-        return self._renderer.render(camera)
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = SceneRenderer(self.physics, width=width, height=height)
+        return self._renderer.render(camera, self.overlay())
 
     def close(self) -> None:
         if self._renderer is not None:

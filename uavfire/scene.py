@@ -148,7 +148,6 @@ class ArenaPhysics:
         self.geom_is_fire = np.zeros(model.ngeom, dtype=bool)
         self.geom_is_fire[fire_geoms] = True
         dynamics.bind(model, [drone_prefix(i) for i in range(n)], joint_ids)
-        self.n_substeps_per_second = 1.0 / model.opt.timestep
 
     # -------------------------------------------------------------- accessors
     @property

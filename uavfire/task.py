@@ -33,11 +33,10 @@ class TaskConfig:
     max_steps: int = 300
     """Paper: 300-step episodes; reaching it truncates."""
     control_period: float = 0.4
-    """Seconds per policy step (40 physics steps of 10 ms).  The paper's drones move at most
-    about one unit per step and stop at once; at 0.4 s and the F450 plug-in's 2.5 m/s a full
-    command moves 1.0 m per step and a zero command stops the drone within the next step
-    (measured in ``tests/test_physics.py``).  At 0.1 s and 10 m/s a drone needed ~7 m, many
-    steps, to brake in a 10 m-wide arena, and no learner we tried mastered it."""
+    """Seconds per policy step (40 physics steps of 10 ms).  With the F450 plug-in's 2.5 m/s
+    a full command moves 1.0 m per step and a zero command stops the drone within the next
+    step, as the paper's drones do (``tests/test_physics.py``; why: the README's "The control
+    timescale")."""
     bounds: str = "geofence"
     """The arena's faces: ``"geofence"`` — the flight controller limits each drone's
     velocity setpoint so that it stops short of every face, floor and ceiling included (as an

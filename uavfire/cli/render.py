@@ -55,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavfire.errors import UserError
-    from uavfire.viz.render import GLBackendError, make_policy
+    from uavfire.viz.render import GLBackendError
+    from uavfire.viz.video import make_policy
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
     check_arguments(args)
@@ -117,7 +118,7 @@ MAX_WIDTH, MAX_HEIGHT = 1920, 1080
 
 
 def _record(args: argparse.Namespace, policy, env_overrides: dict) -> Path:
-    from uavfire.viz.render import record_episodes
+    from uavfire.viz.video import record_episodes
 
     return record_episodes(
         args.scenario,

@@ -84,7 +84,7 @@ class TrainConfig:
     """Vector-env steps between updates."""
     gradient_steps: int = 1
     """Gradient steps per update: one per team step, i.e. 0.5 per drone transition with
-    2 drones (updates dominate the run time: ~5 ms each against ~1.5 ms per env step)."""
+    2 drones."""
     min_updates_per_episode: int = 300
     """After warm-up, gradient steps owed at each episode's end so that every episode gets
     at least this many (crashes make early episodes ~15 steps: a fixed per-step ratio would

@@ -401,9 +401,9 @@ class Trainer:
     def _video(self, model: Any) -> None:
         c = self.config
         try:
-            from uavfire.viz.render import record_episodes
+            from uavfire.viz.video import record_episodes
         except ImportError as error:
-            log.warning("no video: uavfire.viz.render.record_episodes is unavailable (%s)", error)
+            log.warning("no video: uavfire.viz.video.record_episodes is unavailable (%s)", error)
             return
         try:
             policy = final_policy(model, c)

@@ -1,13 +1,14 @@
-"""Off-screen rendering of the arena and MP4 writing.
+"""Off-screen rendering of the arena.
 
-``SceneRenderer`` draws one ``FireTeamEnv`` through ``mujoco.Renderer``: lit fires as
-glowing orange-red cylinders (parked pool fires are invisible and far outside every
-camera), the 1 m checker floor as the exploration grid, each drone in its team colour
-with a ground marker and a fading trail of its recent path, and a text overlay
-(scenario, step, the team's fires seen and tiles viewed).  ``FireTeamEnv`` drives the
-trail through the ``reset()`` / ``record()`` hooks; ``record_episodes`` writes a policy's
-flight to an MP4 (H.264, yuv420p) through ``imageio-ffmpeg``, so many control steps per take,
-the next episode following one that ends early (a crash), with the reason logged.
+``SceneRenderer`` draws one arena's physics (``uavfire.scene.ArenaPhysics``: the MuJoCo
+model and data, read and never changed) through ``mujoco.Renderer``, as Gymnasium's MuJoCo
+renderer does, plus an :class:`Overlay` that its owner supplies per frame: lit fires as
+glowing orange-red cylinders with scorched ground (parked pool fires are invisible and far
+outside every camera), the 1 m checker floor as the exploration grid, each drone in its team
+colour with a ground marker and a fading trail of its recent path, and the overlay's text
+(``FireTeamEnv.overlay``: scenario, step, the team's fires seen and tiles viewed).  The owner
+drives the trail through the ``reset()`` / ``record()`` hooks.  Videos of a policy are
+``uavfire.viz.video``'s.
 
 OpenGL backend
 --------------
@@ -16,43 +17,28 @@ cannot switch later in the process.  So ``uavfire.viz.glbackend`` picks one befo
 ``mujoco`` loads: EGL when libEGL loads (hardware EGL on a GPU, Mesa's software EGL on
 a CPU), else OSMesa.  The first renderer checks that the bound backend works; when it
 does not, the other one is tried in a fresh interpreter, and ``GLBackendError`` names
-the missing system package, or the ``MUJOCO_GL`` value that works instead.
+the missing system package, or the ``MUJOCO_GL`` value that works instead (all of it in
+``uavfire.viz.glbackend``).
 """
 
 from __future__ import annotations
 
 import functools
-import logging
-import os
-import subprocess
-import sys
-import time
 from collections import deque
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
-from uavfire.outputs import check_output_file, make_parent
 from uavfire.scene import TEAM_COLOURS
-from uavfire.viz.glbackend import (
-    APT_PACKAGES,
-    BACKENDS,
-    GL_LIBRARIES,
-    GL_PACKAGES,
-    GLBackendError,
-    library_missing,
-)
+from uavfire.viz.glbackend import GLBackendError, ensure_gl_backend
 
 if TYPE_CHECKING:
-    from uavfire.env import FireTeamEnv
+    from uavfire.scene import ArenaPhysics
 
-log = logging.getLogger(__name__)
-
-Policy = Callable[[np.ndarray], np.ndarray]
-"""obs (N, 58) float32 → actions (N, 3) in [-1, 1]."""
+__all__ = ["GLBackendError", "Overlay", "SceneRenderer", "draw_overlay", "resolve_camera"]
 
 CAMERA_ALIASES = {"chase": "drone_0/chase"}
 """Short camera names of the CLI → camera names in the model."""
@@ -79,114 +65,18 @@ MAX_GEOMS = 10_000
 ANTIALIAS_SAMPLES = 4  # multisamples with antialias=True; 0 without (4x faster on a CPU)
 
 
-# --------------------------------------------------------------------------- GL backend
-_backend_checked: str | None = None
-
-
-def bound_backend() -> str:
-    """The GL backend MuJoCo's Python renderer bound to when ``mujoco`` was imported."""
-    from mujoco.rendering.classic import gl_context
-
-    return (getattr(gl_context, "_MUJOCO_GL", "") or "glfw").lower()
-
-
-def _try_current_backend() -> str | None:
-    """Render one 8 × 8 frame of an empty model with the backend MuJoCo is bound to.
-
-    Returns None when it works, else the error."""
-    try:
-        model = mujoco.MjModel.from_xml_string("<mujoco/>")
-        with mujoco.Renderer(model, height=8, width=8) as renderer:
-            renderer.update_scene(mujoco.MjData(model))
-            renderer.render()
-    except Exception as error:  # noqa: BLE001 - any failure means "this backend does not work"
-        return f"{type(error).__name__}: {error}".strip()
-    return None
-
-
-def probe_backend(backend: str, timeout_s: float = 60.0) -> str | None:
-    """Render one small frame with ``backend`` in a fresh interpreter (MuJoCo binds its
-    backend at import, so only a new process can try another one).
-
-    Returns None when it works, else the reason."""
-    if backend in GL_LIBRARIES:
-        missing = library_missing(backend)
-        if missing is not None:
-            return f"its library does not load: {missing}"
-    code = (
-        "import mujoco\n"
-        "model = mujoco.MjModel.from_xml_string('<mujoco/>')\n"
-        "with mujoco.Renderer(model, height=8, width=8) as renderer:\n"
-        "    renderer.update_scene(mujoco.MjData(model))\n"
-        "    renderer.render()\n"
-    )
-    env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
-    try:
-        result = subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout_s
-        )
-    except subprocess.TimeoutExpired:
-        return f"rendering a test frame took longer than {timeout_s:.0f} s"
-    if result.returncode == 0:
-        return None
-    lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
-    return lines[-1] if lines else f"exit status {result.returncode}"
-
-
-def backend_error_message(reasons: dict[str, str], working: str | None = None) -> str:
-    """The message of ``GLBackendError``: what failed, the packages to install, what works."""
-    parts = []
-    packages = []
-    for backend, reason in reasons.items():
-        if backend in GL_PACKAGES:
-            parts.append(f"{backend.upper()} failed ({reason}); it needs {GL_PACKAGES[backend]}")
-            packages.append(APT_PACKAGES[backend])
-        else:
-            parts.append(
-                f"MUJOCO_GL={backend} failed ({reason}; was mujoco imported before uavfire, "
-                "with MUJOCO_GL unset?)"
-            )
-    if working is not None:
-        return (
-            f"off-screen rendering with {'; '.join(parts)}. {working.upper()} works here: "
-            f"run with MUJOCO_GL={working} (set before Python starts)"
-        )
-    install = f" On Debian/Ubuntu: apt-get install {' '.join(packages)}." if packages else ""
-    return (
-        f"no off-screen OpenGL backend works: {'; '.join(parts)}.{install} Then choose one with "
-        "MUJOCO_GL=egl or MUJOCO_GL=osmesa (set before Python starts)."
-    )
-
-
-def ensure_gl_backend() -> str:
-    """Make sure off-screen rendering works in this process; returns the backend.
-
-    ``uavfire`` picks the backend before ``mujoco`` loads (``uavfire.viz.glbackend``: EGL,
-    else OSMesa).  When the bound backend still fails (say libEGL loads but no EGL
-    driver does), the others are tried in fresh interpreters and ``GLBackendError``
-    says which system package is missing, or which ``MUJOCO_GL`` works instead.
-    Checked once per process."""
-    global _backend_checked
-    if _backend_checked is not None:
-        return _backend_checked
-    backend = bound_backend()
-    failure = _try_current_backend()
-    if failure is None:
-        _backend_checked = backend
-        return backend
-    missing = library_missing(backend) if backend in GL_LIBRARIES else None
-    reasons = {backend: f"its library does not load: {missing}" if missing else failure}
-    for other in BACKENDS:
-        if other == backend:
-            continue
-        other_failure = probe_backend(other)
-        if other_failure is None:
-            raise GLBackendError(backend_error_message(reasons, working=other))
-        reasons[other] = other_failure
-    raise GLBackendError(backend_error_message(reasons))
-
-
 # --------------------------------------------------------------------------- overlay
+@dataclass(frozen=True)
+class Overlay:
+    """What a frame shows beyond the MuJoCo scene (``FireTeamEnv.overlay`` makes one)."""
+
+    lines: tuple[str, ...] = ()
+    """Text, one entry per line, at the top left."""
+    fire_centres: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(F, 2) centres (m) of the lit fires: scorched ground is drawn under each."""
+    fire_radius: float = 0.0
+
+
 @functools.lru_cache(maxsize=8)
 def _font(size_px: int) -> Any:
     from PIL import ImageFont
@@ -227,34 +117,32 @@ def resolve_camera(model: mujoco.MjModel, camera: str) -> str:
 
 
 class SceneRenderer:
-    """Off-screen renderer of one ``FireTeamEnv``.
+    """Off-screen renderer of one arena's physics.
 
     Args:
-        env: the environment to draw; its model and data are read, never changed.
+        physics: the ``ArenaPhysics`` to draw; its model and data are read, never changed.
         width, height: frame size in pixels (at most the model's off-screen buffer,
             1920 × 1080).
         shadows: cast shadows from the sun (slower, above all in software rendering).
         antialias: 4x multisampling; smooth edges, about 4x slower in software rendering.
         trail_steps: control steps of path drawn behind each drone.
-        overlay: write scenario, step and team progress onto the frame.
     """
 
     def __init__(
         self,
-        env: FireTeamEnv,
+        physics: ArenaPhysics,
         *,
         width: int = 640,
         height: int = 480,
         shadows: bool = False,
         antialias: bool = False,
         trail_steps: int = TRAIL_STEPS,
-        overlay: bool = True,
     ) -> None:
         if width < 1 or height < 1:
             raise ValueError(f"frame size must be positive, got {width} x {height}")
         ensure_gl_backend()
-        self.env = env
-        model = env.physics.model
+        self.physics = physics
+        model = physics.model
         # The off-screen buffer's multisampling is fixed when the GL context is made, from
         # the model's visual settings: set it for this renderer only, then put it back.
         samples = model.vis.quality.offsamples
@@ -265,66 +153,49 @@ class SceneRenderer:
             model.vis.quality.offsamples = samples
         self.size = (int(width), int(height))
         self.shadows = shadows
-        self.overlay = overlay
         self.trail_steps = int(trail_steps)
         self._option = mujoco.MjvOption()
-        self._is_fire = np.asarray(env.physics.geom_is_fire, dtype=bool)
+        self._is_fire = np.asarray(physics.geom_is_fire, dtype=bool)
         self._is_shell = np.zeros(model.ngeom, dtype=bool)
-        for index in range(env.num_drones):
+        self._num_drones = physics.spec.num_drones
+        for index in range(self._num_drones):
             shell = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"drone_{index}/shell")
             if shell >= 0:
                 self._is_shell[shell] = True
         self._trails: list[deque[np.ndarray]] = []
         self.reset()
 
-    # ----------------------------------------------------------------- env hooks
+    # ----------------------------------------------------------------- owner hooks
     def reset(self) -> None:
         """A new episode began: clear the trails and start them at the drones."""
-        self._trails = [deque(maxlen=self.trail_steps + 1) for _ in range(self.env.num_drones)]
+        self._trails = [deque(maxlen=self.trail_steps + 1) for _ in range(self._num_drones)]
         self.record()
 
     def record(self) -> None:
         """A control step passed: add the drones' positions to their trails."""
-        for trail, position in zip(self._trails, self.env.physics.drone_positions()):
+        for trail, position in zip(self._trails, self.physics.drone_positions()):
             trail.append(position.copy())
 
     # ------------------------------------------------------------------ drawing
-    def render(self, camera: str = "overview", *, overlay_lines: Sequence[str] | None = None) -> np.ndarray:
-        """The current state seen from ``camera``: (height, width, 3) uint8 RGB.
-
-        ``overlay_lines`` replaces the default overlay text (``[]`` for none)."""
-        name = resolve_camera(self.env.physics.model, camera)
+    def render(self, camera: str = "overview", overlay: Overlay | None = None) -> np.ndarray:
+        """The current state seen from ``camera`` with ``overlay`` (None: no text, no
+        scorch marks): (height, width, 3) uint8 RGB."""
+        overlay = Overlay() if overlay is None else overlay
+        name = resolve_camera(self.physics.model, camera)
         renderer = self._renderer
-        renderer.update_scene(self.env.physics.data, camera=name, scene_option=self._option)
+        renderer.update_scene(self.physics.data, camera=name, scene_option=self._option)
         scene = renderer.scene
         scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         for index in range(scene.nlight):
             scene.lights[index].castshadow = self.shadows
         self._style_geoms(scene)
-        self._add_fire_glow(scene)
+        self._add_scorch(scene, overlay)
         self._add_drone_markers(scene)
         self._add_trails(scene)
         frame = renderer.render()
-        if overlay_lines is None:
-            overlay_lines = self.overlay_lines() if self.overlay else []
-        if overlay_lines:
-            frame = draw_overlay(frame, overlay_lines)
+        if overlay.lines:
+            frame = draw_overlay(frame, overlay.lines)
         return frame
-
-    def overlay_lines(self) -> list[str]:
-        """Scenario, step, and the team's fires seen / tiles viewed."""
-        env = self.env
-        task = env.task
-        lit = int(task.fires.lit.sum())
-        tiles_total = int(np.prod(task.reward.grid.shape))
-        lines = [
-            f"Scenario {env.scenario.number}: {env.scenario.name}",
-            f"step {task.step_count}/{env.config.max_steps}",
-            f"fires seen {task.fires_seen}/{lit}   tiles viewed {task.tiles_viewed}/{tiles_total}",
-        ]
-        if task.crash is not None:
-            lines.append(f"crash: {task.crash}")
-        return lines
 
     def _style_geoms(self, scene: mujoco.MjvScene) -> None:
         """Lit fires orange-red and glowing, parked ones invisible; drone shells more opaque;
@@ -411,16 +282,15 @@ class SceneRenderer:
         )
         return True
 
-    def _add_fire_glow(self, scene: mujoco.MjvScene) -> None:
+    def _add_scorch(self, scene: mujoco.MjvScene, overlay: Overlay) -> None:
         """Burnt ground under each lit fire."""
-        fires = self.env.task.fires
-        radius = float(fires.radius) * 1.2 + SCORCH_PAD
-        for x, y in fires.lit_centres():
+        radius = float(overlay.fire_radius) * 1.2 + SCORCH_PAD
+        for x, y in np.asarray(overlay.fire_centres, dtype=np.float64).reshape(-1, 2):
             self._add_disc(scene, np.array([x, y, 0.005]), radius, SCORCH_RGBA, 0.0)
 
     def _add_drone_markers(self, scene: mujoco.MjvScene) -> None:
         """A team-coloured disc on the floor under each drone and a thin drop line to it."""
-        for index, position in enumerate(self.env.physics.drone_positions()):
+        for index, position in enumerate(self.physics.drone_positions()):
             colour = TEAM_COLOURS[index % 2]
             ground = np.array([position[0], position[1], 0.01])
             self._add_disc(scene, ground, DRONE_MARKER_RADIUS, (*colour, DRONE_MARKER_ALPHA), 0.3)
@@ -455,151 +325,3 @@ class SceneRenderer:
         self.close()
 
 
-# --------------------------------------------------------------------------- policies
-def make_policy(
-    name: str,
-    *,
-    scenario: int,
-    num_drones: int = 2,
-    seed: int = 0,
-    env_overrides: dict[str, Any] | None = None,
-) -> Policy:
-    """A baseline policy of ``uavfire.baselines`` by name (random, lawnmower, orbit).
-
-    The geometric baselines read the arena, fire radius and speed limits of the
-    scenario from an env built once here."""
-    from uavfire.baselines import BASELINES, make_baseline
-    from uavfire.env import FireTeamEnv
-
-    if name not in BASELINES:
-        raise ValueError(f"unknown policy {name!r}; allowed: {list(BASELINES)}")
-    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
-    try:
-        return make_baseline(name, env, seed=seed)
-    finally:
-        env.close()
-
-
-# --------------------------------------------------------------------------- video
-def end_reason(terminated: bool, crash: str | None, step: int, max_steps: int) -> str:
-    """Why an episode ended, in words: its crash cause and step, or its step limit."""
-    if terminated:
-        return f"crash ({crash}) at step {step}"
-    return f"step limit ({max_steps}) reached at step {step}"
-
-
-def record_episodes(
-    scenario: int,
-    policy: Policy,
-    out_path: str | os.PathLike[str],
-    *,
-    episodes: int = 1,
-    steps: int = 300,
-    seed: int = 0,
-    width: int = 640,
-    height: int = 480,
-    fps: int = 10,
-    camera: str = "overview",
-    env_overrides: dict[str, Any] | None = None,
-    num_drones: int = 2,
-    shadows: bool = False,
-    stop_at_episode_end: bool = False,
-) -> Path:
-    """Render ``episodes`` takes of ``steps`` control steps each of ``policy`` in ``scenario``
-    to an MP4 at ``out_path``.
-
-    Each take starts an episode; one frame is written at every reset and one after every
-    control step.  An episode that ends before its take has ``steps`` steps (a crash, or the
-    env's ``max_steps``) is logged with its reason and step, and the next episode continues
-    the take; ``stop_at_episode_end`` ends the take there instead.  The ``k``-th episode
-    (counting from 0 over the whole video) is reset with seed ``seed + k``.  Width and height
-    must be even (yuv420p).  Returns the path.
-    """
-    import imageio.v2 as imageio
-
-    from uavfire.env import FireTeamEnv
-
-    if episodes < 1 or steps < 0:
-        raise ValueError(f"episodes must be >= 1 and steps >= 0, got {episodes} and {steps}")
-    if width % 2 or height % 2:
-        raise ValueError(f"width and height must be even for H.264 yuv420p, got {width} x {height}")
-    if fps < 1:
-        raise ValueError(f"fps must be >= 1, got {fps}")
-    out_path = make_parent(check_output_file(out_path, "video"))
-    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
-    renderer = SceneRenderer(env, width=width, height=height, shadows=shadows)
-    camera = resolve_camera(env.physics.model, camera)
-    writer = imageio.get_writer(
-        str(out_path),
-        fps=fps,
-        codec="libx264",
-        pixelformat="yuv420p",
-        macro_block_size=2,
-        ffmpeg_log_level="error",
-    )
-    frames = 0
-    started_episodes = 0
-    failed = False
-    started = time.perf_counter()
-
-    def start_episode() -> np.ndarray:
-        nonlocal started_episodes
-        obs, _ = env.reset(seed=seed + started_episodes)
-        started_episodes += 1
-        renderer.reset()
-        if callable(getattr(policy, "reset", None)):
-            policy.reset()  # a stateful policy (a lawnmower's waypoint) starts over
-        frame(obs)
-        return obs
-
-    def frame(obs: np.ndarray) -> None:
-        nonlocal frames
-        header = [f"episode {started_episodes}"] if episodes > 1 or started_episodes > 1 else []
-        writer.append_data(renderer.render(camera, overlay_lines=renderer.overlay_lines() + header))
-        frames += 1
-
-    try:
-        for _ in range(episodes):
-            obs = start_episode()
-            for taken in range(steps):
-                actions = np.asarray(policy(obs), dtype=np.float64).reshape(env.num_drones, 3)
-                obs, _, terminated, truncated, infos = env.step(actions)
-                renderer.record()
-                frame(obs)
-                if not (terminated or truncated):
-                    continue
-                reason = end_reason(terminated, infos[0]["crash"], infos[0]["step"], env.config.max_steps)
-                if stop_at_episode_end or taken == steps - 1:
-                    log.info("episode %d ended: %s", started_episodes, reason)
-                    break
-                log.info(
-                    "episode %d ended: %s; episode %d continues the video (%d of %d steps left)",
-                    started_episodes,
-                    reason,
-                    started_episodes + 1,
-                    steps - taken - 1,
-                    steps,
-                )
-                obs = start_episode()
-    except BrokenPipeError:
-        failed = True
-        raise ValueError(f"ffmpeg stopped writing {str(out_path)!r} (disk full, or removed?)") from None
-    finally:
-        renderer.close()
-        env.close()
-        try:
-            writer.close()
-        except Exception:  # ffmpeg's own complaint about the pipe that broke above
-            if not failed:
-                raise
-    elapsed = time.perf_counter() - started
-    log.info(
-        "wrote %s: %d frames %d x %d in %.1f s (%.1f frames/s)",
-        out_path,
-        frames,
-        width,
-        height,
-        elapsed,
-        frames / max(elapsed, 1e-9),
-    )
-    return out_path

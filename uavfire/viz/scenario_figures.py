@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import logging
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -50,11 +51,9 @@ def render_scenario(
 
     env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed)
     env.reset(seed=seed)
-    renderer = SceneRenderer(
-        env, width=width, height=height, shadows=shadows, antialias=antialias, overlay=False
-    )
+    renderer = SceneRenderer(env.physics, width=width, height=height, shadows=shadows, antialias=antialias)
     try:
-        return renderer.render(camera)
+        return renderer.render(camera, replace(env.overlay(), lines=()))
     finally:
         renderer.close()
         env.close()
