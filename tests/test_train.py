@@ -80,6 +80,16 @@ def test_tiny_run_writes_every_artefact(tiny_run: Path):
     assert "checkpoint" in (tiny_run / "train.log").read_text()
 
 
+def test_every_checkpoint_keeps_its_policy(tiny_run: Path):
+    from uavfire.training.model_files import load_team_policy
+
+    kept = sorted(p.name for p in (tiny_run / "models").iterdir())
+    assert {"ep-00002.zip", "ep-00004.zip", "ep-00005.zip"} <= set(kept)
+    assert [p.name for p in (tiny_run / "checkpoints").glob("ep-*")] == [latest_checkpoint(tiny_run).name]
+    policy = load_team_policy(tiny_run / "models" / "ep-00002.zip", 6)
+    assert policy(np.zeros((2, 61), dtype=np.float32)).shape == (2, 3)
+
+
 def test_resume_appends_each_episode_once(tiny_run: Path, tmp_path: Path):
     # As if a run had been killed after writing episodes past its checkpoint:
     with open(tiny_run / "metrics.csv", "a", newline="") as handle:

@@ -358,11 +358,22 @@ class Trainer:
         shutil.rmtree(final, ignore_errors=True)
         os.replace(temporary, final)
         atomic_write_text(self.checkpoint_dir / "LATEST", name + "\n")
+        self._keep_model(final / "model.zip", name)
         for old in self.checkpoint_dir.glob("ep-*"):
             if old.name != name:
                 shutil.rmtree(old, ignore_errors=True)
         log.info("checkpoint %s (%.0f s)", final, elapsed)
         return final
+
+    def _keep_model(self, model_zip: Path, name: str) -> None:
+        """Keep every checkpoint's policy as ``RUN/models/ep-N.zip`` (a self-contained model
+        file, ~100 kB): only the last checkpoint keeps its replay buffer and state, and a late
+        collapse of the policy must not take the earlier ones with it."""
+        models = self.run_dir / "models"
+        models.mkdir(exist_ok=True)
+        temporary = models / f".{name}.zip.tmp"
+        shutil.copyfile(model_zip, temporary)
+        os.replace(temporary, models / f"{name}.zip")
 
     def _load(self, env: Any) -> tuple[Any, int, float]:
         folder = latest_checkpoint(self.run_dir)
