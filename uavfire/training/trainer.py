@@ -367,8 +367,8 @@ class Trainer:
 
     def _keep_model(self, model_zip: Path, name: str) -> None:
         """Keep every checkpoint's policy as ``RUN/models/ep-N.zip`` (a self-contained model
-        file, ~100 kB): only the last checkpoint keeps its replay buffer and state, and a late
-        collapse of the policy must not take the earlier ones with it."""
+        file, ~450 kB with 64 × 64 nets): only the last checkpoint keeps its replay buffer and
+        state, and a late collapse of the policy must not take the earlier ones with it."""
         models = self.run_dir / "models"
         models.mkdir(exist_ok=True)
         temporary = models / f".{name}.zip.tmp"
