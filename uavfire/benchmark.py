@@ -48,6 +48,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from uavfire.validation import Integer, check_fields
+
 SCALING: dict[str, tuple[int, ...]] = {"drones": (1, 2, 4, 8, 16), "fires": (1, 8, 32), "sims": (1, 2, 4, 8)}
 FIRE_SCALING_SCENARIO = 3
 """The line of fires: it places any number of fires (scenario 4's random ones need spacing)."""
@@ -100,9 +102,7 @@ class BenchSizes:
     frames: int = 60
 
     def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        check_fields(self, {name: Integer(1) for name in asdict(self)})
 
 
 FULL = BenchSizes()

@@ -48,6 +48,37 @@ STATISTICS = {  # summary key → row column
 LAST_CURRICULUM_LEVEL = 5
 
 
+def checkpoint_policy(
+    path: str | Path,
+    scenario: int,
+    *,
+    num_drones: int = 2,
+    max_steps: int | None = None,
+    trust_pickle: bool = False,
+) -> tuple[Callable, dict[str, Any]]:
+    """What ``uavfire eval --checkpoint PATH`` evaluates: a policy factory for :func:`evaluate`
+    (the model's deterministic team policy, ``uavfire.training.model_files.load_team_policy``,
+    at the last curriculum level) and the env overrides of the env it was trained in (its
+    ``env_overrides``; ``max_steps`` when given)."""
+    from uavfire.training.model_files import load_team_policy, trained_env_overrides
+
+    overrides = trained_env_overrides(path)
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
+    team = load_team_policy(
+        path,
+        scenario,
+        num_drones=num_drones,
+        env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+        trust_pickle=trust_pickle,
+    )
+
+    def factory(env, seed: int) -> Callable:
+        return team
+
+    return factory, overrides
+
+
 def evaluate(
     scenario: int,
     policy: str | Callable,

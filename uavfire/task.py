@@ -93,6 +93,8 @@ class TaskConfig:
                 "fence_clearance": Number(0.0, 2.0),
                 "max_visible_fires": Integer(1, MAX_FIRES),
                 "observe_velocity": Flag(),
+                "position_noise": NON_NEGATIVE,
+                "velocity_noise": NON_NEGATIVE,
                 "sensor_range": NON_NEGATIVE,
                 "fire_below_range": NON_NEGATIVE,
                 "fire_pool_size": Integer(1, MAX_FIRES),
@@ -105,10 +107,6 @@ class TaskConfig:
         if not isinstance(self.dynamics_params, dict):
             given = self.dynamics_params
             raise ValueError(f"dynamics_params must be a mapping of parameter names, got {given!r}")
-        for name in ("position_noise", "velocity_noise"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < np.inf:
-                raise ValueError(f"{name} must be a finite number >= 0 (a standard deviation), got {value!r}")
         if self.drone_xml is not None:
             if not isinstance(self.drone_xml, (str, os.PathLike)) or not str(self.drone_xml):
                 raise ValueError(f"drone_xml must be a file path, got {self.drone_xml!r}")

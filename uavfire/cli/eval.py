@@ -21,7 +21,7 @@ from typing import Any
 
 from uavfire.cli.common import add_policy_arguments
 from uavfire.errors import UserError
-from uavfire.evaluation import LAST_CURRICULUM_LEVEL, evaluate, format_table, write_csv, write_json
+from uavfire.evaluation import checkpoint_policy, evaluate, format_table, write_csv, write_json
 
 __all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
 
@@ -64,17 +64,13 @@ def run(args: argparse.Namespace) -> int:
     policy: str | Callable
     if args.checkpoint is not None:
         check_checkpoint_scenario(args.checkpoint, args.scenario)
-        from uavfire.training.model_files import load_team_policy, trained_env_overrides
-
-        overrides = {**trained_env_overrides(args.checkpoint), **overrides}
-        team = load_team_policy(
+        policy, overrides = checkpoint_policy(
             args.checkpoint,
             args.scenario,
             num_drones=args.num_drones,
-            env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+            max_steps=args.max_steps,
             trust_pickle=args.trust_pickle,
         )
-        policy = _constant_factory(team)
         label = str(args.checkpoint)
     else:
         policy = label = args.policy
@@ -113,10 +109,3 @@ def check_checkpoint_scenario(path: str | Path, scenario: int) -> None:
         config = load_yaml(run_config_of(path))
     if config is not None and config.scenario != scenario:
         raise UserError(f"checkpoint {str(path)!r} was trained on scenario {config.scenario}, not {scenario}")
-
-
-def _constant_factory(team: Callable) -> Callable:
-    def factory(env, seed: int) -> Callable:
-        return team
-
-    return factory

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +35,7 @@ import numpy as np
 
 from uavfire.dynamics import cascade
 from uavfire.dynamics.base import DroneDynamics
+from uavfire.validation import NON_NEGATIVE, POSITIVE
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 """``uavfire/assets/``: the MJCF files, shipped as package data."""
@@ -142,10 +144,11 @@ class QuadrotorParams:
 
 
 def check_number(name: str, value, positive: bool = False) -> None:
-    """``value`` is a finite number ≥ 0 (> 0 when ``positive``), else a ValueError."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    """``value`` is a finite number ≥ 0 (> 0 when ``positive``), else a ValueError (the rule is
+    ``uavfire.validation``'s; the message names only the bound, as plug-in parameters always have)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a number, got {value!r}")
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+    if not (POSITIVE if positive else NON_NEGATIVE).accepts(value):
         raise ValueError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value!r}")
 
 

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from uavfire.evaluation import CRASH_CAUSES, LAST_CURRICULUM_LEVEL, STATISTICS, evaluate, write_json
+from uavfire.evaluation import CRASH_CAUSES, STATISTICS, checkpoint_policy, evaluate, write_json
 from uavfire.sweep.spec import Job, SweepSpec
 
 SUMMARY_KEYS = ("scenario", "policy", "episodes", "seed", "success_rate", "no_avoidable_crash_rate")
@@ -171,20 +171,10 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
 
 def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str, Any]:
     """``uavfire eval --checkpoint MODEL``: the trained env, the run's episode length."""
-    from uavfire.training.model_files import load_team_policy, trained_env_overrides
-
     scenario = int(payload["scenario"])
-    overrides = {**trained_env_overrides(model), "max_steps": config.max_steps}
-    team = load_team_policy(
-        model,
-        scenario,
-        num_drones=config.num_drones,
-        env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+    factory, overrides = checkpoint_policy(
+        model, scenario, num_drones=config.num_drones, max_steps=config.max_steps
     )
-
-    def factory(env, seed: int):
-        return team
-
     summary, _ = evaluate(
         scenario,
         factory,
