@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from uavfire.validation import ANY, Flag, Integer, ListOf
+
 OWN_POSITION = slice(0, 3)
 FIRE_BELOW = 3
 TEAMMATE_POSITION = slice(4, 7)
@@ -45,6 +47,8 @@ FIRE_SLOT_SIZE = 4
 FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
 CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
+_FIELD_RULES = {"tuple": ListOf(ANY, max_length=16), "bool": Flag(), "int": Integer(), "float": ANY}
+"""How :meth:`ObservationSpec.from_dict` checks a stored field, by its annotated type."""
 
 
 def observation_size(max_visible_fires: int, observe_velocity: bool = False) -> int:
@@ -107,19 +111,11 @@ class ObservationSpec:
         values: dict[str, Any] = {}
         for f in dataclasses.fields(cls):
             value = data[f.name]
+            rule = _FIELD_RULES[f.type.split("[")[0]]
+            rule.check(f"observation spec: {f.name}", value)
             if f.type.startswith("tuple"):
-                if not isinstance(value, list) or not all(_is_number(v) for v in value):
-                    raise ValueError(f"observation spec: {f.name} must be a list of numbers, got {value!r}")
                 value = tuple(float(v) for v in value)
-            elif f.type == "bool":
-                if not isinstance(value, bool):
-                    raise ValueError(f"observation spec: {f.name} must be true or false, got {value!r}")
-            elif f.type == "int":
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ValueError(f"observation spec: {f.name} must be an integer, got {value!r}")
-            elif not _is_number(value):
-                raise ValueError(f"observation spec: {f.name} must be a number, got {value!r}")
-            else:
+            elif f.type == "float":
                 value = float(value)
             values[f.name] = value
         return cls(**values)
@@ -132,10 +128,6 @@ class ObservationSpec:
             if not _same(mine, theirs, rel):
                 found.append(f"{f.name}: {mine} vs {theirs}")
         return found
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _same(a: Any, b: Any, rel: float) -> bool:
