@@ -11,7 +11,13 @@ from stable_baselines3.common.vec_env import VecCheckNan
 import uavfire.agents.ape2 as ape2_module
 from uavfire import observation as obs_layout
 from uavfire.agents import APE2TD3, FireTeamVecEnv, candidate_predictor
-from uavfire.agents.ape2 import APE2Settings, heuristic_candidates
+from uavfire.agents.ape2 import (
+    NUM_HEURISTICS,
+    NUM_SEARCH,
+    APE2Settings,
+    heuristic_candidates,
+    search_candidates,
+)
 from uavfire.env import FireTeamEnv
 
 TINY = {"net_arch": [16, 16]}
@@ -143,7 +149,8 @@ def test_ape2_executes_the_argmax_of_a_known_critic(monkeypatch):
     model.num_timesteps = 10
     action, buffer_action = model._sample_action(0, None, env.num_envs)
     (candidates,) = recorder.calls
-    assert candidates.shape == (2, APE2Settings().num_candidates - 4, 3)  # no fire known yet: no heuristics
+    # a scorer without geometry: no fire heuristics and no search candidates
+    assert candidates.shape == (2, APE2Settings().num_candidates - NUM_HEURISTICS - NUM_SEARCH, 3)
     best = candidates[np.arange(2), np.argmin(((candidates - target) ** 2).sum(axis=2), axis=1)]
     np.testing.assert_allclose(action, best, atol=1e-6)
     np.testing.assert_array_equal(action, buffer_action)
@@ -241,9 +248,13 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     actor_action, _ = model.predict(obs, deterministic=True)
     model.policy.selection = "ape2"
     chosen, _ = model.predict(obs, deterministic=True)
-    # No fire known, no noise: the actor's action or its shrunk copies, the critic's favourite.
+    # No fire known, no noise: the actor's action, its shrunk copies or a search candidate,
+    # whichever the critic likes best.
     target = np.array([-0.7, 0.7, 0.0])
-    options = actor_action[:, None, :] * np.array([1.0, 0.5, 0.25])[None, :, None]
+    shrunk = actor_action[:, None, :] * np.array([1.0, 0.5, 0.25])[None, :, None]
+    search, searching = search_candidates(obs, predictor)
+    assert searching.all()
+    options = np.concatenate([shrunk, search], axis=1)
     best = np.argmin(((options - target) ** 2).sum(axis=2), axis=1)
     np.testing.assert_allclose(chosen, options[np.arange(2), best], atol=1e-6)
     stochastic, _ = model.predict(obs, deterministic=False)
@@ -254,3 +265,34 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     model.policy.selection = "bogus"
     with pytest.raises(ValueError, match="selection"):
         model.predict(obs)
+
+
+def test_search_candidates_head_for_the_centre_round_it_and_apart_until_a_fire_is_known():
+    from uavfire.agents.ape2 import SEARCH_COMMAND
+    from uavfire.observation import decode
+
+    env = FireTeamEnv(1, seed=0, observe_velocity=True)
+    obs, _ = env.reset(seed=0)
+    predictor = env.reward_predictor
+    candidates, searching = search_candidates(obs, predictor)
+    assert candidates.shape == (2, NUM_SEARCH, 3) and searching.all()
+    seen = decode(predictor.spec, obs)
+    centre = np.asarray(predictor.spec.arena_size[:2]) / 2
+    toward = centre - seen.position[:, :2]
+    toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+    np.testing.assert_allclose(candidates[:, 0, :2], SEARCH_COMMAND * toward, atol=1e-9)
+    np.testing.assert_allclose(np.sum(candidates[:, 1, :2] * toward, axis=1), 0.0, atol=1e-9)
+    np.testing.assert_allclose(candidates[:, 2, :2], -candidates[:, 1, :2], atol=1e-9)
+    apart = seen.position[:, :2] - seen.teammate[:, :2]
+    assert np.all(np.sum(candidates[:, 3, :2] * apart, axis=1) > 0)
+    np.testing.assert_allclose(np.linalg.norm(candidates[..., :2], axis=2), SEARCH_COMMAND, atol=1e-9)
+    assert np.all(candidates[..., 2] == 0.0)  # 3 m altitude: outside the 2 m bands, held
+    # Near the ceiling a search candidate sinks; once a fire is known none is valid.
+    from uavfire.observation import FIRST_FIRE_KNOWN, OWN_POSITION
+
+    high = obs.copy()
+    high[:, OWN_POSITION.stop - 1] = 1.0 - 0.5 / predictor.spec.arena_size[2]
+    assert np.all(search_candidates(high, predictor)[0][..., 2] < 0)
+    known = obs.copy()
+    known[:, FIRST_FIRE_KNOWN] = 1.0
+    assert not search_candidates(known, predictor)[1].any()

@@ -318,3 +318,18 @@ def test_predictor_vetoes_a_dash_at_the_fire(make_env):
     obs = _velocity_obs(env, (6.0, 5.0, 3.0), (6.0, 0.0, 0.0), fire=fire)  # 3.5 m from the surface
     dash, hold = env.reward_predictor(np.repeat(obs, 2, axis=0), np.array([[1.0, 0, 0], [-1.0, 0, 0]]))
     assert hold > dash and dash < -5
+
+
+def test_predictor_brakes_for_every_known_fire_not_only_the_nearest(make_env):
+    env = make_env(4, observe_velocity=True, **FAST)
+    spec = env.observation_spec
+    position = np.array([[10.0, 5.0, 3.0]])
+    velocity = np.array([[6.0, 0.0, 0.0]])  # heading for the fire 3.5 m ahead
+    behind, ahead = [9.0, 5.0, 5.0], [14.0, 5.0, 5.0]  # the nearest is behind: no threat
+    both = encode(spec, position, np.zeros(1), position, np.array([[behind, ahead]]), velocity)
+    nearest_only = encode(spec, position, np.zeros(1), position, np.array([[behind]]), velocity)
+    actions = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    dash, brake = env.reward_predictor(np.repeat(both, 2, axis=0), actions)
+    assert brake > dash and dash < -5
+    alone = env.reward_predictor(np.repeat(nearest_only, 2, axis=0), actions)
+    assert alone[0] > -5  # with only the fire behind it, the same dash overruns nothing

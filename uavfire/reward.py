@@ -455,24 +455,28 @@ class ImmediateRewardPredictor:
         if c.enabled("stationary"):
             score -= c.stationary_penalty * (moved < c.movement_threshold)
         if self.observe_velocity:
-            score -= c.collision_penalty * self._overshoot(after, velocity, fire, known, distance)
+            score -= c.collision_penalty * self._overshoot(after, velocity, seen.fires, seen.fires_known)
         return score
 
     def _overshoot(
         self,
         position: np.ndarray,
         velocity: np.ndarray,
-        fire: np.ndarray,
-        known: np.ndarray,
-        distance: np.ndarray,
+        fires: np.ndarray,
+        fires_known: np.ndarray,
     ) -> np.ndarray:
-        """Metres (B,) by which the drone, at ``position`` with ``velocity``, would overrun the
-        known fire's surface or an arena face before it could stop; 0 where it can stop.
-        Graded, so that when every candidate is too late the hardest brake still wins."""
-        towards_fire = fire[:, :2] - position[:, :2]
-        towards_fire /= np.maximum(np.linalg.norm(towards_fire, axis=1, keepdims=True), 1e-9)
-        closing = np.sum(velocity[:, :2] * towards_fire, axis=1)
-        into_fire = np.where(known, self._stopping_distance(closing, self.max_acceleration) - distance, 0.0)
+        """Metres (B,) by which the drone, at ``position`` with ``velocity``, would overrun a
+        known fire's surface (any of them: braking for the nearest must not carry it into the
+        next) or an arena face before it could stop; 0 where it can stop.  Graded, so that
+        when every candidate is too late the hardest brake still wins."""
+        towards = fires[:, :, :2] - position[:, None, :2]  # (B, K, 2)
+        centre_distance = np.linalg.norm(towards, axis=2)
+        towards /= np.maximum(centre_distance, 1e-9)[..., None]
+        closing = np.sum(velocity[:, None, :2] * towards, axis=2)  # (B, K)
+        offset = np.maximum(np.abs(position[:, None, :2] - fires[:, :, :2]) - self.box_half_extent, 0.0)
+        surface = np.linalg.norm(offset, axis=2) - self.fire_radius
+        overrun = self._stopping_distance(closing, self.max_acceleration) - surface
+        into_fire = np.where(fires_known, overrun, 0.0).max(axis=1, initial=0.0)
         if self.geofence:
             return np.maximum(into_fire, 0.0)
         low = position - self.box_half_extent

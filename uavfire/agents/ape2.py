@@ -54,6 +54,14 @@ HEURISTIC_APPROACH = ((0.10, 0.0), (0.15, 0.3), (0.15, -0.3), (0.05, 0.0))
 RETREAT_COMMAND = 0.5
 """Radial command away from the fire inside the safety margin (normalised units)."""
 NUM_HEURISTICS = 4
+SEARCH_COMMAND = 0.8
+"""Speed of the search candidates (normalised): 0.8 m a step at the default timescale, past
+the movement bonus's 0.75 m, and a stopping distance (~1.5 m) inside the 3 m sensor range,
+so a fire found while searching can still be stopped short of."""
+SEARCH_ALTITUDE_BAND = 2.0
+"""m: a search candidate flying this close to the floor or the ceiling also climbs or sinks
+back out of that band (the edge penalty's margin is 1 m)."""
+NUM_SEARCH = 4
 
 
 @dataclass(frozen=True)
@@ -72,11 +80,18 @@ class APE2Settings:
     """Weight of ‖a − a_prev‖² in the score (a_prev: the row's last executed action)."""
     heuristics: bool = True
     """Include the fire-directed heuristic candidates."""
+    search: bool = True
+    """Beyond the paper: while the team knows no fire, search candidates (toward the arena's
+    centre, round it either way, away from the teammate; :func:`search_candidates`).  Without
+    them a small unseen fire (scenarios 1, 2, 4) is never found: the actor saturates at a
+    constant full command, the team flies into a corner and stays there, and the noisy copies
+    of that command never leave it."""
 
     @property
     def num_candidates(self) -> int:
         noisy = len(self.noise_sigmas) * self.draws_per_sigma
-        return 1 + len(self.action_scales) + noisy + (NUM_HEURISTICS if self.heuristics else 0)
+        heuristic = (NUM_HEURISTICS if self.heuristics else 0) + (NUM_SEARCH if self.search else 0)
+        return 1 + len(self.action_scales) + noisy + heuristic
 
 
 def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> CandidateScorer:
@@ -122,6 +137,33 @@ def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.nd
     return candidates, known
 
 
+def search_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Search candidates (B, 4, 3) and their validity (B,) (True while no fire is known).
+
+    At ``SEARCH_COMMAND`` horizontally: toward the arena's centre, round it counter-clockwise
+    and clockwise (an orbit of the centre at the drone's distance), and straight away from the
+    nearest teammate (round the centre when alone).  Altitude is held, except within
+    ``SEARCH_ALTITUDE_BAND`` of the floor or the ceiling, out of which it climbs or sinks.
+    ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec`` and ``step_length``)."""
+    seen = decode(geometry.spec, observations)
+    arena = np.asarray(geometry.spec.arena_size, dtype=np.float64)
+    position = seen.position
+    offset = arena[None, :2] / 2 - position[:, :2]
+    distance = np.linalg.norm(offset, axis=1, keepdims=True)
+    toward = np.where(distance > 1e-6, offset / np.maximum(distance, 1e-9), np.array([[1.0, 0.0]]))
+    around = np.stack([-toward[:, 1], toward[:, 0]], axis=1)
+    apart = position[:, :2] - seen.teammate[:, :2]
+    spread = np.linalg.norm(apart, axis=1, keepdims=True)
+    away = np.where(spread > 1e-6, apart / np.maximum(spread, 1e-9), around)
+    planar = SEARCH_COMMAND * np.stack([toward, around, -around, away], axis=1)  # (B, 4, 2)
+    band = min(SEARCH_ALTITUDE_BAND, arena[2] / 2)
+    target = np.clip(position[:, 2], band, arena[2] - band)
+    step_z = float(np.asarray(geometry.step_length, dtype=np.float64)[2])
+    vertical = np.clip((target - position[:, 2]) / step_z, -1.0, 1.0)
+    candidates = np.concatenate([planar, np.repeat(vertical[:, None, None], NUM_SEARCH, axis=1)], axis=2)
+    return candidates, ~seen.fire_known
+
+
 def build_candidates(
     actor_actions: np.ndarray,
     observations: np.ndarray,
@@ -131,7 +173,7 @@ def build_candidates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """All candidates (B, C, 3), clipped to [−1, 1], and their validity mask (B, C).
 
-    Order: actor action, its scaled copies, noisy copies (sigma-major), heuristics.  With ``rng=None`` the
+    Order: actor action, its scaled copies, noisy copies (sigma-major), fire heuristics, search.  With ``rng=None`` the
     noisy copies are left out (deterministic selection)."""
     batch = len(actor_actions)
     parts = [actor_actions[:, None, :]]
@@ -149,6 +191,10 @@ def build_candidates(
         heuristic, known = heuristic_candidates(observations, geometry)
         parts.append(heuristic)
         masks.append(np.repeat(known[:, None], NUM_HEURISTICS, axis=1))
+    if settings.search and geometry is not None:
+        search, searching = search_candidates(observations, geometry)
+        parts.append(search)
+        masks.append(np.repeat(searching[:, None], NUM_SEARCH, axis=1))
     return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0), np.concatenate(masks, axis=1)
 
 

@@ -1,6 +1,6 @@
 """The ``uavfire`` console script.  Each subcommand lives in its own module of this
 package (``uavfire.cli.train``, ``.eval``, ``.render``, ``.figures``, ``.bench``,
-``.sweep``) with ``add_arguments(parser)`` and ``run(args) -> int``; the library code they
+``.select``, ``.sweep``) with ``add_arguments(parser)`` and ``run(args) -> int``; the library code they
 call lives in ``uavfire.training``, ``uavfire.evaluation``, ``uavfire.sweep`` and ``uavfire.viz``.
 
 Errors a user can cause (a bad flag or scenario, a missing file) end in one line on
@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "figures": ("uavfire.cli.figures", "draw figures: 'run DIR' (a training run), 'sweep DIR', 'scenarios'"),
     "render": ("uavfire.cli.render", "render a policy's episodes to an MP4, off-screen"),
     "eval": ("uavfire.cli.eval", "evaluate a checkpoint or a baseline over many deterministic episodes"),
+    "select": ("uavfire.cli.select", "choose a run's best kept model on validation episodes"),
     "sweep": ("uavfire.cli.sweep", "train and evaluate a grid of scenarios, configs and seeds on Ray Tune"),
 }
 

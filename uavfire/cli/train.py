@@ -117,7 +117,10 @@ def _refuse_if_running(run_dir: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     config, run_dir, resume = resolve(args)
     Trainer(config, run_dir, resume=resume).train()
-    model = latest_checkpoint(run_dir) / "model.zip"
+    best = run_dir / "models" / "best.zip"
+    if config.validation_every == 0 or not best.is_file():
+        best = latest_checkpoint(run_dir) / "model.zip"
+    model = best
     print(
         f"uavfire train: done: {run_dir}\n"
         f"  evaluate: uavfire eval --scenario {config.scenario} --checkpoint {model} --episodes 500\n"

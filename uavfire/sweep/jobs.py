@@ -1,6 +1,7 @@
 """What one sweep trial does, in any process (a Ray worker or this one): train, resuming
-from the run folder's checkpoint when there is one, then evaluate as ``uavfire eval``
-does; or evaluate a scenario's heuristic baselines.  Results are written atomically and a
+from the run folder's checkpoint when there is one, then evaluate the run's chosen model
+(``models/best.zip``, ``uavfire.training.selection``) as ``uavfire eval`` does; or evaluate
+a scenario's heuristic baselines.  Results are written atomically and a
 finished result is never rewritten.
 
 A job is described by a *payload*, a plain mapping built on the driver
@@ -135,6 +136,7 @@ def trained_episodes(folder: Path) -> tuple[int, float] | None:
 def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
     from uavfire.training.checkpoints import latest_checkpoint
     from uavfire.training.config import from_mapping
+    from uavfire.training.selection import BEST_MODEL, select_best
     from uavfire.training.trainer import Trainer
 
     scenario = int(payload["scenario"])
@@ -153,7 +155,12 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
     elif progress[0] < config.episodes:
         Trainer(config, folder, resume=True).train()
     episodes, wall = trained_episodes(folder)
-    model = latest_checkpoint(folder) / "model.zip"
+    model, selected = latest_checkpoint(folder) / "model.zip", episodes
+    if config.validation_every > 0:
+        # the trainer chose at its end; a retry after a kill during the choice finishes it
+        # (models already measured are not run again)
+        best = select_best(folder, config, progress=False)
+        model, selected = folder / "models" / BEST_MODEL, int(best["episode"])
 
     started = time.perf_counter()
     summary = _evaluate_model(model, config, payload)
@@ -161,6 +168,7 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
         "config": payload["config"],
         "seed": int(payload["seed"]),
         "train_episodes": episodes,
+        "selected_episode": selected,
         "train_wall_s": wall,
         "eval_wall_s": time.perf_counter() - started,
         "run_dir": str(folder),

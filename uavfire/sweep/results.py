@@ -64,7 +64,7 @@ def collect(out: str | Path) -> list[dict[str, Any]]:
             summary["success_rate"] * episodes / (episodes - random) if episodes > random else float("nan")
         )
         extra = summary.get("sweep", {})
-        for key in ("train_episodes", "train_wall_s", "eval_wall_s"):
+        for key in ("train_episodes", "selected_episode", "train_wall_s", "eval_wall_s"):
             row[key] = extra.get(key)
         rows.append(row)
     rows.sort(key=lambda r: (r["scenario"], CONFIGS.index(r["config"]), r["seed"]))

@@ -106,8 +106,19 @@ class TrainConfig:
     """Weight of ‖a − a_prev‖² in the candidate score."""
     ape2_heuristics: bool = True
     """Fire-directed heuristic candidates."""
+    ape2_search: bool = True
+    """Search candidates while no fire is known (``APE2Settings.search``)."""
     checkpoint_every: int = 50
     """Episodes between checkpoints (one is also written at the end)."""
+    validation_every: int = 100
+    """At the end of training, the kept models of every this many episodes (and the last)
+    are compared on validation episodes and the best becomes ``models/best.zip``
+    (``uavfire.training.selection``); 0: no comparison."""
+    validation_episodes: int = 20
+    """Deterministic episodes per compared model."""
+    validation_seed: int = 1_000_000
+    """Validation episode k is reset with seed validation_seed + k (evaluations use 0 + k or
+    1000 + k: no overlap below a million episodes)."""
     trajectory_every: int = 100
     """Paper, Figure 5: trajectories sampled every 100 episodes (and the last)."""
     env_overrides: dict[str, Any] = field(default_factory=dict)
@@ -162,6 +173,9 @@ RULES: dict[str, object] = {
     **_integers(1, MAX_COUNT, "episodes", "episodes_per_level", "checkpoint_every", "trajectory_every"),
     **_integers(1, MAX_COUNT, "train_freq", "policy_delay"),
     "max_steps": Integer(1, 10_000_000),
+    "validation_every": Integer(0, MAX_COUNT),
+    "validation_episodes": Integer(1, 1_000_000),
+    "validation_seed": Integer(0, 2**31 - 1),
     **_integers(0, MAX_COUNT, "learning_starts", "gradient_steps", "min_updates_per_episode"),
     "seed": Integer(0, 2**32 - 1),  # numpy.random.seed, which SB3 calls, takes no more
     "num_envs": Integer(1, 64),
@@ -173,6 +187,7 @@ RULES: dict[str, object] = {
     "ape2": Flag(),
     "video": Flag(),
     "ape2_heuristics": Flag(),
+    "ape2_search": Flag(),
     "velocity_observation": Choice(VELOCITY_OBSERVATIONS),
     "device": Choice(DEVICES),
     "net_arch": ListOf(Integer(1, 4096), min_length=1, max_length=8),
@@ -188,6 +203,22 @@ RULES: dict[str, object] = {
 }
 """The rule of every field (``uavfire.validation``); sizes are capped where a typo would
 allocate the machine away (``buffer_size``, ``net_arch``, ``batch_size``, ``num_envs``)."""
+
+
+ADDED_LATER: dict[str, Any] = {
+    "validation_every": 0,
+    "validation_episodes": 20,
+    "validation_seed": 1_000_000,
+    "ape2_search": False,
+}
+"""Fields added after the first stored configs, with the value a stored config (a run's
+``config.yaml``, a model file's ``uavfire.json``) written before them takes: what that run
+did (no model comparison, no search candidates)."""
+
+
+def with_legacy_fields(data: dict[str, Any]) -> dict[str, Any]:
+    """A stored config's mapping with the fields it predates filled in (:data:`ADDED_LATER`)."""
+    return {**ADDED_LATER, **data}
 
 
 def field_names() -> tuple[str, ...]:
@@ -222,9 +253,12 @@ def read_yaml(path: str | Path, *, complete: bool = False) -> dict[str, Any]:
         line = f" (line {where.line + 1})" if where is not None else ""
         raise ValueError(f"{path}: not valid YAML{line}") from None
     data = {} if data is None else data
-    if complete and (not isinstance(data, dict) or set(field_names()) - set(data)):
-        missing = sorted(set(field_names()) - set(data)) if isinstance(data, dict) else ["all"]
+    required = set(field_names()) - set(ADDED_LATER)
+    if complete and (not isinstance(data, dict) or required - set(data)):
+        missing = sorted(required - set(data)) if isinstance(data, dict) else ["all"]
         raise ValueError(f"{path} is not a complete run config (missing {missing}); was it emptied or cut?")
+    if complete:
+        data = with_legacy_fields(data)
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a config must be a mapping of field names to values, got {shown(data)}")
     return data

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from uavfire.training.config import TrainConfig, from_mapping, load_yaml
+from uavfire.training.config import TrainConfig, from_mapping, load_yaml, with_legacy_fields
 
 METADATA = "uavfire.json"
 FORMAT = 1
@@ -48,6 +48,7 @@ def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None
             action_scales=c.ape2_action_scales,
             energy_coef=c.ape2_energy_coef,
             heuristics=c.ape2_heuristics,
+            search=c.ape2_search,
         ),
         ape2_seed=c.seed + 1,
         learning_rate=c.learning_rate,
@@ -126,7 +127,7 @@ def read_config(path: Path) -> TrainConfig | None:
     """The ``TrainConfig`` inside a model file, or None when it has none; a file that is not
     a zip, or whose metadata is malformed, is ``ValueError``."""
     data = _read_metadata(path)
-    return None if data is None else from_mapping(data["config"])
+    return None if data is None else from_mapping(with_legacy_fields(data["config"]))
 
 
 def run_config_of(path: Path) -> Path:
@@ -139,7 +140,7 @@ def model_config(path: Path) -> TrainConfig | None:
     ``config.yaml``, else None."""
     config = read_config(path)
     if config is None and run_config_of(path).is_file():
-        config = load_yaml(run_config_of(path))
+        config = load_yaml(run_config_of(path), complete=True)
     return config
 
 

@@ -9,8 +9,11 @@ Run folder (``--out``, default ``runs/<scenario>-<timestamp>``)::
     tensorboard/         episode/* and train/* scalars, x = episode
     trajectories/        episode_NNNNN.npz, every ``trajectory_every`` episodes and the last
     checkpoints/         ep-NNNNN/ (model.zip, replay.npz, state.json, rng.npz) and LATEST (its name)
+    models/              ep-NNNNN.zip, every checkpoint's policy; best.zip and best.json, the one
+                         that did best on validation episodes (``uavfire.training.selection``)
+    validation.csv       the validation of each compared model
     figures/             the paper's Figures 2–5 (``uavfire.viz.figures``)
-    videos/final.mp4     the final policy, unless --no-video
+    videos/final.mp4     the delivered policy (models/best.zip, else the last), unless --no-video
 
 A checkpoint is written every ``checkpoint_every`` episodes and at the end, each into a
 temporary folder that is then renamed, and ``LATEST`` is replaced atomically after it: a
@@ -401,6 +404,11 @@ class Trainer:
     def _finish(self, model: Any) -> None:
         from uavfire.viz.figures import make_figures
 
+        self.best = None
+        if self.config.validation_every > 0:
+            from uavfire.training.selection import select_best
+
+            self.best = select_best(self.run_dir, self.config, log=log.info)
         try:
             paths = make_figures(self.run_dir)
             log.info("figures: %s", ", ".join(str(p) for p in paths))
@@ -417,7 +425,17 @@ class Trainer:
             log.warning("no video: uavfire.viz.video.record_episodes is unavailable (%s)", error)
             return
         try:
-            policy = final_policy(model, c)
+            if self.best is not None:
+                from uavfire.training.model_files import load_team_policy
+
+                policy = load_team_policy(
+                    self.run_dir / "models" / "best.zip",
+                    c.scenario,
+                    num_drones=c.num_drones,
+                    env_overrides={**c.env_kwargs(), "curriculum_level": 5},
+                )
+            else:
+                policy = final_policy(model, c)
             path = record_episodes(
                 c.scenario,
                 policy,

@@ -1,0 +1,143 @@
+"""Choosing a run's delivered model: the ranking rule, the files, reruns that measure
+nothing twice, and ``uavfire select`` on a real tiny run."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from uavfire.cli import main
+from uavfire.training import selection
+from uavfire.training.config import TrainConfig, load_yaml, save_yaml
+
+TINY = {
+    "net_arch": [16, 16],
+    "batch_size": 32,
+    "checkpoint_every": 2,
+    "trajectory_every": 2,
+    "buffer_size": 5000,
+    "validation_every": 2,
+    "validation_episodes": 2,
+    "env_overrides": {"crash_probability": 0.0},
+}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("select")
+    (tmp / "c.yaml").write_text(yaml.safe_dump(TINY))
+    argv = ["train", "--scenario", "6", "--max-steps", "12", "--learning-starts", "30", "--no-video"]
+    assert main([*argv, "--episodes", "5", "--config", str(tmp / "c.yaml"), "--out", str(tmp / "run")]) == 0
+    return tmp / "run"
+
+
+def read(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def row(episode: int, success: float, crash_free: float = 1.0, fires: float = 1.0, cells: float = 10.0):
+    return {
+        "episode": episode,
+        "success_rate": success,
+        "no_avoidable_crash_rate": crash_free,
+        "fires_seen_mean": fires,
+        "cells_viewed_mean": cells,
+    }
+
+
+def test_ranking_is_success_then_safety_fires_cells_and_the_later_episode():
+    rows = [row(100, 0.9, cells=500), row(200, 0.95, cells=20), row(300, 0.95, cells=20)]
+    assert max(rows, key=selection.rank_key)["episode"] == 300  # tie on all but the episode
+    rows.append(row(400, 0.95, crash_free=0.9, cells=999))
+    assert max(rows, key=selection.rank_key)["episode"] == 300  # safety before coverage
+    rows.append(row(150, 0.95, fires=2.0))
+    assert max(rows, key=selection.rank_key)["episode"] == 150  # fires before cells
+    assert selection.rank_key({**row(1, 1.0), "cells_viewed_mean": ""})[3] == float("-inf")
+
+
+def test_kept_models_are_every_nth_and_the_last(tmp_path: Path):
+    (tmp_path / "models").mkdir()
+    for n in (50, 100, 150, 200, 250):
+        (tmp_path / "models" / f"ep-{n:05d}.zip").write_bytes(b"x")
+    (tmp_path / "models" / "best.zip").write_bytes(b"x")
+    assert [n for n, _ in selection.kept_models(tmp_path, 100)] == [100, 200, 250]
+    assert [n for n, _ in selection.kept_models(tmp_path, 50)] == [50, 100, 150, 200, 250]
+
+
+def test_training_ends_with_the_best_model_chosen(run: Path):
+    rows = read(run / "validation.csv")
+    assert [r["model"] for r in rows] == ["ep-00002.zip", "ep-00004.zip", "ep-00005.zip"]
+    assert all(r["episodes"] == "2" and r["seed"] == "1000000" for r in rows)
+    record = json.loads((run / "models" / "best.json").read_text())
+    best = max(rows, key=selection.rank_key)
+    assert record["model"] == best["model"] and record["episode"] == int(best["episode"])
+    chosen = (run / "models" / record["model"]).read_bytes()
+    assert (run / "models" / "best.zip").read_bytes() == chosen
+    assert "best model: models/" in (run / "train.log").read_text()
+
+
+def test_select_reruns_only_what_changed(run: Path, monkeypatch, capsys):
+    import uavfire.evaluation
+
+    calls = []
+    real = uavfire.evaluation.evaluate
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs["label"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(uavfire.evaluation, "evaluate", counting)
+    assert main(["select", str(run), "--every", "2", "--episodes", "2"]) == 0
+    assert calls == []  # all three measured at the end of training with these settings
+    model = run / "models" / "ep-00004.zip"
+    model.write_bytes(model.read_bytes())  # same bytes: still not measured again
+    assert main(["select", str(run), "--every", "2", "--episodes", "2"]) == 0
+    assert calls == []
+    assert main(["select", str(run), "--every", "4", "--episodes", "3"]) == 0
+    assert calls == ["ep-00004.zip", "ep-00005.zip"]
+    assert [r["model"] for r in read(run / "validation.csv")] == ["ep-00004.zip", "ep-00005.zip"]
+    assert "uavfire eval --scenario 6 --checkpoint" in capsys.readouterr().out
+    # the chosen file is a model uavfire eval takes as it is
+    out = run / "eval.json"
+    argv = ["eval", "--scenario", "6", "--checkpoint", str(run / "models" / "best.zip"), "--episodes", "2"]
+    assert main([*argv, "--max-steps", "5", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["episodes"] == 2
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["select", "{tmp}"], "is not a run folder with kept models"),
+        (["select", "{run}", "--episodes", "0"], "validation episodes must be an integer of at least 1"),
+        (["select", "{run}", "--every", "-3"], "validation every must be an integer of at least 1"),
+    ],
+)
+def test_bad_select_input_is_one_line(run: Path, tmp_path: Path, capsys, argv, message):
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_validation_fields_are_checked_and_older_runs_still_load(tmp_path: Path):
+    with pytest.raises(ValueError, match="validation_episodes"):
+        TrainConfig(validation_episodes=0)
+    assert TrainConfig(validation_every=0).validation_every == 0
+    path = tmp_path / "config.yaml"
+    save_yaml(TrainConfig(episodes=7), path)
+    data = yaml.safe_load(path.read_text())
+    for name in ("validation_every", "validation_episodes", "validation_seed", "ape2_search"):
+        del data[name]  # a run folder written before these fields: it did neither
+    path.write_text(yaml.safe_dump(data))
+    loaded = load_yaml(path, complete=True)
+    assert loaded.episodes == 7 and loaded.validation_every == 0 and loaded.ape2_search is False
+    assert TrainConfig().validation_every == 100 and TrainConfig().ape2_search is True
+    del data["gamma"]
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError, match="gamma"):
+        load_yaml(path, complete=True)

@@ -1,0 +1,54 @@
+"""``uavfire select RUN``: choose a run's best kept model on validation episodes.
+
+``uavfire train`` does this at its end (``validation_every`` > 0); this command does it for
+a run trained before, or again with other settings.  Models already measured with the same
+settings are not run again.  Writes ``RUN/validation.csv``, ``RUN/models/best.zip`` and
+``RUN/models/best.json`` (``uavfire.training.selection``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from uavfire.errors import UserError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run", type=Path, metavar="RUN", help="a run folder of uavfire train")
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="validation episodes per model (default: the run's, 20)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=None, help="episode k is reset with seed + k (default: the run's, 10**6)"
+    )
+    parser.add_argument(
+        "--every",
+        type=int,
+        default=None,
+        help="compare the models of every this many episodes, and the last (default: the run's, 100)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavfire.training.checkpoints import RunLock
+    from uavfire.training.config import load_yaml
+    from uavfire.training.selection import select_best
+
+    folder = Path(args.run)
+    if not (folder / "config.yaml").is_file() or not (folder / "models").is_dir():
+        raise UserError(f"{str(folder)!r} is not a run folder with kept models (config.yaml and models/)")
+    config = load_yaml(folder / "config.yaml", complete=True)
+    every = args.every if args.every is not None else (config.validation_every or 100)
+    lock = RunLock(folder)
+    lock.acquire()
+    try:
+        best = select_best(folder, config, episodes=args.episodes, seed=args.seed, every=every, log=print)
+    finally:
+        lock.release()
+    chosen = folder / "models" / "best.zip"
+    print(
+        f"  evaluate: uavfire eval --scenario {config.scenario} --checkpoint {chosen} "
+        f"--episodes 500 --seed 1000  (episode {best['episode']})"
+    )
+    return 0

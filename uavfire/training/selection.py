@@ -1,0 +1,237 @@
+"""Which policy a run delivers: the best of its kept models on validation episodes.
+
+A TD3 policy can get worse late in training (on scenario 5 one run succeeded in 61–73 % of
+its training episodes until episode 900, then its final policy flew into the firewall in 196
+of 200 evaluation episodes).  The trainer keeps every checkpoint's policy as
+``RUN/models/ep-N.zip``; this module evaluates those whose episode is a multiple of
+``validation_every`` (and the last) over ``validation_episodes`` deterministic episodes at
+the last curriculum level, as ``uavfire eval`` does, on validation seeds (episode ``k``
+reset with seed ``validation_seed + k``, far from the seeds a test evaluation uses), and
+copies the best to ``RUN/models/best.zip``.  Numbers reported for a run come from a separate
+``uavfire eval`` of ``best.zip`` on other seeds, so the choice does not flatter them.
+
+The best model is the highest in :data:`RANKING` order: success rate, then the share of
+episodes with no avoidable crash, fires seen, cells viewed, and last the later episode.
+
+Files (each written atomically, so a run killed mid-way loses nothing already measured)::
+
+    validation.csv     one row per evaluated model (COLUMNS); a rerun keeps the rows whose
+                       model file (sha256), episode count and seed are unchanged
+    models/best.zip    a copy of the chosen model file
+    models/best.json   which one, its validation row, and the rule
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from uavfire.fileio import atomic_write_text
+
+VALIDATION_CSV = "validation.csv"
+BEST_MODEL = "best.zip"
+BEST_RECORD = "best.json"
+METRICS = (
+    "success_rate",
+    "no_avoidable_crash_rate",
+    "fires_seen_mean",
+    "cells_viewed_mean",
+    "distance_to_fire_mean",
+    "episode_length_mean",
+)
+COLUMNS = ("episode", "model", "sha256", "episodes", "seed", *METRICS)
+RANKING = ("success_rate", "no_avoidable_crash_rate", "fires_seen_mean", "cells_viewed_mean", "episode")
+"""Columns compared in turn, highest wins."""
+RULE = "highest success rate, then no-avoidable-crash rate, fires seen, cells viewed, later episode"
+
+
+def kept_models(run_dir: Path, every: int) -> list[tuple[int, Path]]:
+    """(episode, path) of the run's ``models/ep-N.zip`` with N a multiple of ``every``, and the
+    last one, in episode order."""
+    found = []
+    for path in (Path(run_dir) / "models").glob("ep-*.zip"):
+        try:
+            found.append((int(path.stem[3:]), path))
+        except ValueError:
+            continue
+    found.sort()
+    return [(n, p) for i, (n, p) in enumerate(found) if n % every == 0 or i == len(found) - 1]
+
+
+def rank_key(row: dict[str, Any]) -> tuple[float, ...]:
+    """The sort key of a validation row under :data:`RANKING` (a missing value ranks lowest)."""
+    key = []
+    for column in RANKING:
+        value = row.get(column)
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = float("-inf")
+        key.append(number if number == number else float("-inf"))
+    return tuple(key)
+
+
+def read_rows(run_dir: Path) -> list[dict[str, Any]]:
+    """The rows of ``RUN/validation.csv`` (none if it is missing or not ours)."""
+    path = Path(run_dir) / VALIDATION_CSV
+    try:
+        with open(path, newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except (OSError, csv.Error, UnicodeDecodeError):
+        return []
+    typed = []
+    for row in rows:
+        if not set(COLUMNS) <= set(row):
+            continue
+        try:
+            typed.append(
+                {
+                    **{key: row[key] for key in ("model", "sha256")},
+                    **{key: int(row[key]) for key in ("episode", "episodes", "seed")},
+                    **{key: float(row[key]) if row[key] != "" else "" for key in METRICS},
+                }
+            )
+        except ValueError:
+            continue  # a damaged row: that model is measured again
+    return typed
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _write_rows(run_dir: Path, rows: list[dict[str, Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(sorted(rows, key=lambda row: int(row["episode"])))
+    atomic_write_text(Path(run_dir) / VALIDATION_CSV, buffer.getvalue())
+
+
+def validation_row(summary: dict[str, Any], episode: int, path: Path, sha256: str) -> dict[str, Any]:
+    """A row of ``validation.csv`` from an evaluation summary (``uavfire.evaluation``)."""
+    row: dict[str, Any] = {
+        "episode": episode,
+        "model": Path(path).name,
+        "sha256": sha256,
+        "episodes": summary["episodes"],
+        "seed": summary["seed"],
+        "success_rate": summary["success_rate"],
+        "no_avoidable_crash_rate": summary["no_avoidable_crash_rate"],
+    }
+    for name in ("fires_seen", "cells_viewed", "distance_to_fire", "episode_length"):
+        mean = summary[name]["mean"]
+        row[f"{name}_mean"] = "" if mean is None else mean
+    return row
+
+
+def select_best(
+    run_dir: str | Path,
+    config: Any,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    every: int | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate the run's kept models (those not yet measured with these settings), write
+    ``validation.csv``, ``models/best.zip`` and ``models/best.json``; return the best row.
+    ``config`` is the run's ``TrainConfig``; ``episodes``, ``seed`` and ``every`` default to
+    its ``validation_*`` fields."""
+    from tqdm import tqdm
+
+    from uavfire.errors import UserError
+    from uavfire.evaluation import checkpoint_policy, evaluate
+
+    run_dir = Path(run_dir)
+    episodes = config.validation_episodes if episodes is None else episodes
+    seed = config.validation_seed if seed is None else seed
+    every = config.validation_every if every is None else every
+    for name, value, low in (("episodes", episodes, 1), ("seed", seed, 0), ("every", every, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise UserError(f"validation {name} must be an integer of at least {low}, got {value!r}")
+    models = kept_models(run_dir, every)
+    if not models:
+        raise UserError(f"no kept models (models/ep-N.zip) in {run_dir} to choose from")
+    done = {row["model"]: row for row in read_rows(run_dir)}
+    rows: list[dict[str, Any]] = []
+    todo = []
+    for episode, path in models:
+        digest = _sha256(path)
+        row = done.get(path.name)
+        if row and (row["sha256"], row["episodes"], row["seed"]) == (digest, episodes, seed):
+            rows.append(row)
+        else:
+            todo.append((episode, path, digest))
+    bar = tqdm(total=len(models), initial=len(rows), unit="model", file=sys.stderr, disable=not progress)
+    bar.set_description("validating")
+    try:
+        for episode, path, digest in todo:
+            factory, overrides = checkpoint_policy(
+                path, config.scenario, num_drones=config.num_drones, max_steps=config.max_steps
+            )
+            summary, _ = evaluate(
+                config.scenario,
+                factory,
+                episodes=episodes,
+                seed=seed,
+                num_drones=config.num_drones,
+                overrides=overrides,
+                progress=False,
+                label=path.name,
+            )
+            rows.append(validation_row(summary, episode, path, digest))
+            _write_rows(run_dir, rows)  # after each model: a kill loses at most the one under way
+            bar.update(1)
+            bar.set_postfix(best=max(rows, key=rank_key)["model"], refresh=False)
+    finally:
+        bar.close()
+    if not todo:
+        _write_rows(run_dir, rows)  # drop rows of models no longer kept or measured otherwise
+    best = max(rows, key=rank_key)
+    _publish(run_dir, best, episodes=episodes, seed=seed, every=every)
+    if log is not None:
+        log(
+            f"best model: models/{best['model']} (validation success {float(best['success_rate']):.0%} "
+            f"over {episodes} episodes from seed {seed}, {len(rows)} models compared)"
+        )
+    return best
+
+
+def _publish(run_dir: Path, best: dict[str, Any], *, episodes: int, seed: int, every: int) -> None:
+    models = run_dir / "models"
+    source = models / best["model"]
+    temporary = models / f".{BEST_MODEL}.tmp"
+    shutil.copyfile(source, temporary)
+    os.replace(temporary, models / BEST_MODEL)
+    record = {
+        "model": best["model"],
+        "episode": int(best["episode"]),
+        "validation": {key: best[key] for key in COLUMNS},
+        "validation_episodes": episodes,
+        "validation_seed": seed,
+        "validation_every": every,
+        "rule": RULE,
+    }
+    atomic_write_text(models / BEST_RECORD, json.dumps(record, indent=2) + "\n")
+
+
+def read_best(run_dir: str | Path) -> dict[str, Any] | None:
+    """``models/best.json`` of a run, if it is there and names a model that is there."""
+    models = Path(run_dir) / "models"
+    try:
+        record = json.loads((models / BEST_RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or not (models / BEST_MODEL).is_file():
+        return None
+    return record
