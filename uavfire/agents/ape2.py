@@ -173,8 +173,8 @@ def build_candidates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """All candidates (B, C, 3), clipped to [−1, 1], and their validity mask (B, C).
 
-    Order: actor action, its scaled copies, noisy copies (sigma-major), fire heuristics, search.  With ``rng=None`` the
-    noisy copies are left out (deterministic selection)."""
+    Order: actor action, its scaled copies, noisy copies (sigma-major), fire heuristics, search.
+    With ``rng=None`` the noisy copies are left out (deterministic selection)."""
     batch = len(actor_actions)
     parts = [actor_actions[:, None, :]]
     masks = [np.ones((batch, 1), dtype=bool)]
