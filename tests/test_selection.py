@@ -141,3 +141,17 @@ def test_validation_fields_are_checked_and_older_runs_still_load(tmp_path: Path)
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ValueError, match="gamma"):
         load_yaml(path, complete=True)
+
+
+def test_a_failed_choice_keeps_the_run(tmp_path: Path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk trouble")
+
+    monkeypatch.setattr(selection, "select_best", broken)
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(TINY))
+    argv = ["train", "--scenario", "6", "--max-steps", "8", "--learning-starts", "10", "--no-video"]
+    out = tmp_path / "run"
+    assert main([*argv, "--episodes", "2", "--config", str(tmp_path / "c.yaml"), "--out", str(out)]) == 0
+    assert "choosing the best model failed (RuntimeError: disk trouble)" in (out / "train.log").read_text()
+    assert not (out / "models" / "best.zip").exists()
+    assert "checkpoints/ep-00002/model.zip" in capsys.readouterr().err

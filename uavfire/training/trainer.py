@@ -408,7 +408,16 @@ class Trainer:
         if self.config.validation_every > 0:
             from uavfire.training.selection import select_best
 
-            self.best = select_best(self.run_dir, self.config, log=log.info)
+            try:
+                self.best = select_best(self.run_dir, self.config, log=log.info)
+            except Exception as error:  # the trained run is kept; the choice can be redone
+                log.warning(
+                    "choosing the best model failed (%s: %s); the run is kept: "
+                    "uavfire select %s chooses again",
+                    type(error).__name__,
+                    error,
+                    self.run_dir,
+                )
         try:
             paths = make_figures(self.run_dir)
             log.info("figures: %s", ", ".join(str(p) for p in paths))
