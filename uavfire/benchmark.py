@@ -32,16 +32,32 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
 ``dynamics``: per model of ``uavfire.dynamics.available()``: env steps/s with 2 drones, hover
 drift over 50 steps at zero command, step length at full command (steady state) and stopping
 distance (metres travelled after a full-speed command turns to zero).
+
+``peer`` (``run_bench(peer=True)``, ``uavfire bench --peer``): uavfire against
+gym-pybullet-drones, where that package imports in this process
+(:func:`peer_real_time_factors`).  For 2 and 8 drones its ``VelocityAviary`` (DIRECT mode, no
+GUI, the class's default physics and control frequencies) and ``FireTeamEnv`` (the bench
+scenario, its default control period) take turns, one timed chunk each, the order flipping
+every repeat, under random gentle velocity commands; ``rtf`` (the peer's) and ``uavfire_rtf``
+are medians of simulated seconds per wall-clock second, ``ratio`` is uavfire's over the peer's,
+``paired_ratio`` the median of each round's ratio, ``goal`` the ratio the issue asks for
+(``meets_goal``: ``ratio`` reaches it) and ``samples`` every chunk's real-time factor.  With
+the peer missing, ``peer`` holds only its ``name`` and why it is ``missing``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import functools
+import json
 import os
 import platform
 import statistics
+import sys
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -85,6 +101,16 @@ CORRIDOR = {
 }
 """Scenario-1 spawns with room for a straight dash along x (both drones clear of the fire)."""
 RENDER_SIZE = (640, 480)
+PEER_NAME = "gym-pybullet-drones"
+PEER_DRONES = (2, 8)
+PEER_GOAL = {2: 15.0, 8: 20.0}
+"""The issue's goal: uavfire's real-time factor at least this many times the peer's."""
+PEER_GENTLE = 0.3
+"""The peer's commanded speed, as a fraction of its speed limit, is drawn from [0, this]: the
+same share of full command as uavfire's gentle commands (±0.3 per axis)."""
+PEER_WARMUP_STEPS = 8
+"""Steps each side takes first, timed only to size its chunks to ``peer_ms`` (and the fewest
+steps a chunk takes)."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +126,7 @@ class BenchSizes:
     learn_steps: int = 300
     repeats: int = 5
     frames: int = 60
+    peer_ms: int = 500
 
     def __post_init__(self) -> None:
         check_fields(self, {name: Integer(1) for name in asdict(self)})
@@ -116,6 +143,7 @@ QUICK = BenchSizes(
     learn_steps=40,
     repeats=3,
     frames=10,
+    peer_ms=200,
 )
 
 
@@ -145,11 +173,19 @@ def _env(scenario: int, **overrides: Any) -> Any:
     return FireTeamEnv(scenario, seed=0, **overrides)
 
 
-def _time_env_steps(env: Any, steps: int, repeats: int, seed: int = 0) -> float:
-    """Median seconds per ``env.step`` under gentle random commands; resets are not timed."""
+def _time_env_steps(
+    env: Any,
+    steps: int,
+    repeats: int,
+    seed: int = 0,
+    command: Callable[[np.random.Generator], np.ndarray] | None = None,
+) -> float:
+    """Median seconds per ``env.step`` under gentle random commands (``command(rng)`` draws
+    one; default: uavfire's, ±0.3 per axis); resets are not timed."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    actions = [_gentle(rng, env.num_drones) for _ in range(64)]
+    draw = command or (lambda rng: _gentle(rng, env.num_drones))
+    actions = [draw(rng) for _ in range(64)]
     per_call = []
     for count in _chunks(steps, repeats):
         elapsed = 0.0
@@ -396,6 +432,206 @@ def measure_render(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     return {"render_fps": sizes.frames / elapsed}
 
 
+# ---------------------------------------------------------------------------- peer
+def _flush_stdio() -> None:
+    """Python's and the C library's stdout and stderr buffers, written out."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
+
+
+@contextlib.contextmanager
+def _peer_quiet(fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """The peer's chatter dropped: what this block writes to the file descriptors ``fds``
+    (stdout: ``BaseAviary``'s drone parameters for each env, and ``uavfire bench --json -``
+    keeps stdout for the JSON; stderr too at import: pybullet's build time), Python's stdout,
+    and warnings (gymnasium's about float64 space bounds, the peer's ``pkg_resources``).
+    Exceptions still raise."""
+    _flush_stdio()
+    saved: dict[int, int] = {}
+    try:
+        sink = os.open(os.devnull, os.O_WRONLY)
+    except OSError:  # no devnull: Python's stdout and warnings only
+        sink = -1
+    try:
+        for fd in fds if sink >= 0 else ():
+            with contextlib.suppress(OSError):  # no such descriptor: nothing to drop
+                saved[fd] = os.dup(fd)
+                os.dup2(sink, fd)
+        with open(os.devnull, "w") as drop, contextlib.redirect_stdout(drop), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        if saved:
+            _flush_stdio()  # what the block left in C's buffers goes into the sink
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
+        if sink >= 0:
+            os.close(sink)
+
+
+def load_peer() -> tuple[Any, str]:
+    """gym-pybullet-drones' ``VelocityAviary`` class and ``""``, or ``None`` and why it does not
+    import in this process."""
+    try:
+        with _peer_quiet((1, 2)):
+            from gym_pybullet_drones.envs import VelocityAviary
+    except Exception as error:  # ImportError, or a dependency that breaks at import
+        reason = f"{type(error).__name__}: {error}".splitlines()[0]
+        return None, f"{PEER_NAME} does not import here: {reason}"
+    return VelocityAviary, ""
+
+
+def peer_provenance() -> dict[str, Any]:
+    """The installed peer: name, version and, where pip recorded it, the commit and source."""
+    from importlib import metadata
+
+    info: dict[str, Any] = {"name": PEER_NAME, "version": None, "commit": None, "source": None}
+    try:
+        dist = metadata.distribution(PEER_NAME)
+    except metadata.PackageNotFoundError:
+        return info
+    info["version"] = dist.version
+    try:
+        direct = json.loads(dist.read_text("direct_url.json") or "{}")
+    except ValueError:
+        direct = {}
+    info["source"] = direct.get("url")
+    info["commit"] = direct.get("vcs_info", {}).get("commit_id")
+    return info
+
+
+def peer_ratios(uavfire_rtf: dict[str, float], peer_rtf: dict[str, float]) -> dict[str, float]:
+    """uavfire's real-time factor over the peer's, per drone count (the keys both share)."""
+    return {key: uavfire_rtf[key] / peer_rtf[key] for key in peer_rtf if key in uavfire_rtf}
+
+
+def paired_ratio(uavfire_samples: list[float], peer_samples: list[float]) -> float:
+    """The median over rounds of uavfire's real-time factor over the peer's in that round (two
+    neighbouring chunks: less exposed to the machine's drift than a ratio of medians)."""
+    if len(uavfire_samples) != len(peer_samples) or not peer_samples:
+        raise ValueError("one sample per round and side, at least one round")
+    return statistics.median(ours / theirs for ours, theirs in zip(uavfire_samples, peer_samples))
+
+
+def _peer_gentle(rng: np.random.Generator, space: Any) -> np.ndarray:
+    """A random command in ``VelocityAviary``'s action space (per drone: a direction in
+    [-1, 1]³ and the speed as a fraction of its limit), the speed at most ``PEER_GENTLE``."""
+    action = rng.uniform(space.low, space.high).astype(space.dtype)
+    action[:, 3] *= PEER_GENTLE
+    return action
+
+
+def peer_real_time_factors(
+    drones: tuple[int, ...] = PEER_DRONES,
+    *,
+    scenario: int = 6,
+    repeats: int = 5,
+    chunk_s: float = 0.5,
+    physics_hz: int | None = None,
+    ctrl_hz: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict[str, Any] | None, str]:
+    """uavfire against gym-pybullet-drones (see the module docstring): the ``peer`` report
+    and ``""``, or ``None`` and why not where the peer does not import.  ``physics_hz`` and
+    ``ctrl_hz`` replace ``VelocityAviary``'s own defaults (``pyb_freq``, ``ctrl_freq``: 240 and
+    240 Hz in its 2.1.0; its velocity example flies at 48 Hz control); ``None``: its default.
+
+    For each drone count both envs are built and warmed up, and each side's chunk is sized to
+    about ``chunk_s`` wall seconds; then ``repeats`` rounds time one chunk of each, uavfire
+    first in even rounds and the peer first in odd ones, so the machine's drift falls on both.
+    """
+    if not drones or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in drones):
+        raise ValueError(f"drones must be counts >= 1, got {drones!r}")
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"repeats must be an int >= 1, got {repeats!r}")
+    if not chunk_s > 0:
+        raise ValueError(f"chunk_s must be > 0, got {chunk_s!r}")
+    for name, value in (("physics_hz", physics_hz), ("ctrl_hz", ctrl_hz)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"{name} must be None or an int >= 1, got {value!r}")
+    given = (("pyb_freq", physics_hz), ("ctrl_freq", ctrl_hz))
+    frequencies = {name: value for name, value in given if value is not None}
+    aviary, reason = load_peer()
+    if aviary is None:
+        return None, reason
+    log = log or (lambda message: None)
+    report = peer_provenance()
+    rtf: dict[str, float] = {}
+    ours: dict[str, float] = {}
+    samples: dict[str, dict[str, list[float]]] = {"uavfire": {}, "peer": {}}
+    for count in drones:
+        log(f"  {count} drones: uavfire and {PEER_NAME} in turn ...")
+        env = _env(scenario, num_drones=count)
+        control_period = float(env.task.control_period)
+        with _peer_quiet(), contextlib.ExitStack() as closing:
+            closing.callback(env.close)
+            peer = aviary(num_drones=count, **frequencies)  # gui=False: DIRECT mode
+            closing.callback(peer.close)
+            peer_command = functools.partial(_peer_gentle, space=peer.action_space)
+            sides: dict[str, tuple[Any, Any, float]] = {
+                "uavfire": (env, None, control_period),
+                "peer": (peer, peer_command, 1.0 / peer.CTRL_FREQ),
+            }
+            steps = {}
+            for name, (side, command, _) in sides.items():
+                seconds = _time_env_steps(side, PEER_WARMUP_STEPS, 1, command=command)
+                steps[name] = max(PEER_WARMUP_STEPS, round(chunk_s / seconds))
+            timed: dict[str, list[float]] = {name: [] for name in sides}
+            for repeat in range(repeats):
+                for name in list(sides) if repeat % 2 == 0 else list(sides)[::-1]:
+                    side, command, period = sides[name]
+                    timed[name].append(period / _time_env_steps(side, steps[name], 1, command=command))
+            report.update(
+                env=type(peer).__name__,
+                mode="GUI" if peer.GUI else "DIRECT",
+                drone_model=peer.DRONE_MODEL.value,
+                physics=peer.PHYSICS.value,
+                physics_hz=int(peer.PYB_FREQ),
+                ctrl_hz=int(peer.CTRL_FREQ),
+                speed_limit_m_s=float(peer.SPEED_LIMIT),
+            )
+        key = str(count)
+        rtf[key], ours[key] = statistics.median(timed["peer"]), statistics.median(timed["uavfire"])
+        samples["peer"][key], samples["uavfire"][key] = timed["peer"], timed["uavfire"]
+    ratio = peer_ratios(ours, rtf)
+    goal = {str(count): PEER_GOAL[count] for count in drones if count in PEER_GOAL}
+    report.update(
+        command=f"uniform in its action space, speed at most {PEER_GENTLE} of its limit",
+        scenario=scenario,
+        uavfire_control_period_s=control_period,
+        repeats=repeats,
+        chunk_s=chunk_s,
+        rtf=rtf,
+        uavfire_rtf=ours,
+        ratio=ratio,
+        paired_ratio={key: paired_ratio(samples["uavfire"][key], samples["peer"][key]) for key in ratio},
+        goal=goal,
+        meets_goal={key: ratio[key] >= value for key, value in goal.items()},
+        samples=samples,
+    )
+    return report, ""
+
+
+def measure_peer(
+    scenario: int, sizes: BenchSizes, log: Callable[[str], None], ctrl_hz: int | None = None
+) -> dict[str, Any]:
+    """The ``peer`` section: the comparison, or the peer's name and why it is missing."""
+    report, reason = peer_real_time_factors(
+        scenario=scenario, repeats=sizes.repeats, chunk_s=sizes.peer_ms / 1000, ctrl_hz=ctrl_hz, log=log
+    )
+    if report is None:
+        log(f"peer not measured: {reason}")
+        return {"peer": {"name": PEER_NAME, "missing": reason}}
+    return {"peer": report}
+
+
 # ---------------------------------------------------------------------------- all
 def machine() -> dict[str, Any]:
     """What the numbers were measured on."""
@@ -421,9 +657,17 @@ def machine() -> dict[str, Any]:
 
 
 def run_bench(
-    sizes: BenchSizes = FULL, *, scenario: int = 6, threads: int = 1, log: Callable[[str], None] | None = None
+    sizes: BenchSizes = FULL,
+    *,
+    scenario: int = 6,
+    threads: int = 1,
+    peer: bool = False,
+    peer_ctrl_hz: int | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Every section; the report described in the module docstring."""
+    """Every section (``peer``: and the comparison with gym-pybullet-drones, at its control
+    rate ``peer_ctrl_hz``, None: its class default); the report described in the module
+    docstring."""
     if scenario not in range(1, 7):
         raise ValueError(f"scenario must be 1..6, got {scenario!r}")
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
@@ -438,6 +682,8 @@ def run_bench(
         ("scaling", lambda: {"scaling": measure_scaling(scenario, sizes)}),
         ("dynamics", lambda: {"dynamics": measure_dynamics(scenario, sizes)}),
     ]
+    if peer:
+        sections.append((f"peer ({PEER_NAME})", lambda: measure_peer(scenario, sizes, log, peer_ctrl_hz)))
     for name, section in sections:
         log(f"timing {name} ...")
         report.update(section())
@@ -478,4 +724,29 @@ def format_report(report: dict[str, Any]) -> str:
                 f"    {name:<10} {row['env_steps_per_s']:9.1f} {row['hover_drift_m']:14.4f} "
                 f"{row['step_length_m']:8.3f} {row['stopping_distance_m']:8.3f}"
             )
+    lines += _format_peer(report.get("peer"))
     return "\n".join(lines)
+
+
+def _format_peer(peer: dict[str, Any] | None) -> list[str]:
+    if not peer:
+        return []
+    if "missing" in peer:
+        return ["", f"  peer: not measured ({peer['missing']})"]
+    version = peer.get("version") or "?"
+    commit = f" {peer['commit'][:12]}" if peer.get("commit") else ""
+    lines = [
+        "",
+        f"  against {peer['name']} {version}{commit}: {peer['env']} ({peer['mode']}, {peer['drone_model']}, "
+        f"physics {peer['physics']} {peer['physics_hz']} Hz, control {peer['ctrl_hz']} Hz) and uavfire "
+        f"(scenario {peer['scenario']}, control period {peer['uavfire_control_period_s']:g} s),",
+        f"  in turn, median of {peer['repeats']} chunks of {peer['chunk_s']:g} s each; real-time factors:",
+        f"    {'drones':>6}  {'uavfire':>10}  {'peer':>10}  {'ratio':>8}  {'paired':>8}  goal",
+    ]
+    for key, ratio in peer["ratio"].items():
+        goal = peer["goal"].get(key)
+        verdict = f">= {goal:g}: {'met' if peer['meets_goal'][key] else 'NOT met'}" if goal else ""
+        ours, theirs = peer["uavfire_rtf"][key], peer["rtf"][key]
+        paired = peer.get("paired_ratio", {}).get(key, float("nan"))
+        lines.append(f"    {key:>6}  {ours:10.1f}  {theirs:10.2f}  {ratio:8.1f}  {paired:8.1f}  {verdict}")
+    return lines
