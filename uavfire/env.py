@@ -177,8 +177,10 @@ class FireTeamEnv:
         self._needs_reset = False
         if self._renderer is not None:
             self._renderer.reset()
-        obs = self.task.get_observation(self.physics)
-        distance, _ = self.task.fire_distances(self.physics.drone_positions())
+        positions = self.physics.drone_positions()
+        surface = self.task.surface_distances(positions)
+        obs = self.task.get_observation(self.physics, surface)
+        distance, _ = self.task.fire_distances(positions, surface)
         return obs, self._infos(distance, {})
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, bool, list[dict]]:
@@ -189,7 +191,7 @@ class FireTeamEnv:
             setpoints, self.task.n_substeps, self.task.fence
         )
         outcome = self.task.after_step(self.physics, touched_fire, touched_boundary, self._rng)
-        obs = self.task.get_observation(self.physics)
+        obs = self.task.get_observation(self.physics, outcome.surface_distances)
         terminated = outcome.crash is not None
         truncated = not terminated and self.task.step_count >= self.config.max_steps
         self._needs_reset = terminated or truncated
@@ -200,15 +202,18 @@ class FireTeamEnv:
 
     def _infos(self, distance: np.ndarray, terms: dict[str, np.ndarray]) -> list[dict]:
         task = self.task
+        distances, crashed = distance.tolist(), task.crashed.tolist()
+        fires_seen, tiles_viewed, cells_visited = task.fires_seen, task.tiles_viewed, task.cells_visited
+        rows = {name: value.tolist() for name, value in terms.items()}  # Python floats, per drone
         return [
             {
-                "distance_to_fire": float(distance[i]),
+                "distance_to_fire": distances[i],
                 "crash": task.crash,
-                "crashed": bool(task.crashed[i]),
-                "fires_seen": task.fires_seen,
-                "tiles_viewed": task.tiles_viewed,
-                "cells_visited": task.cells_visited,
-                "reward_terms": {name: float(value[i]) for name, value in terms.items()},
+                "crashed": crashed[i],
+                "fires_seen": fires_seen,
+                "tiles_viewed": tiles_viewed,
+                "cells_visited": cells_visited,
+                "reward_terms": {name: values[i] for name, values in rows.items()},
                 "curriculum_level": task.level,
                 "step": task.step_count,
             }

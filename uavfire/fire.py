@@ -86,8 +86,10 @@ class FireField:
     def surface_distances(self, points: np.ndarray, half_extent: float) -> np.ndarray:
         """Horizontal distance (N, pool) from axis-aligned squares of half-size
         ``half_extent`` centred at ``points`` (N, ≥2) to each fire's surface;
-        ``inf`` for unlit slots, negative when overlapping."""
-        offset = np.abs(points[:, None, :2] - self.centres[None, :, :])
-        outside = np.maximum(offset - half_extent, 0.0)
-        distance = np.linalg.norm(outside, axis=2) - self.radius
-        return np.where(self.lit[None, :], distance, np.inf)
+        ``inf`` for unlit slots, negative when overlapping.
+
+        Computed per axis (the same floats as ``np.linalg.norm`` over the (x, y) gap, without
+        its strided two-element sums)."""
+        gap_x = np.maximum(np.abs(points[:, 0:1] - self.centres[:, 0]) - half_extent, 0.0)
+        gap_y = np.maximum(np.abs(points[:, 1:2] - self.centres[:, 1]) - half_extent, 0.0)
+        return np.where(self.lit, np.sqrt(gap_x * gap_x + gap_y * gap_y) - self.radius, np.inf)

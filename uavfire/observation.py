@@ -200,18 +200,20 @@ def encode(
     arena = np.asarray(spec.arena_size, dtype=np.float64)
     n = len(positions)
     obs = np.zeros((n, spec.size), dtype=np.float64)
-    obs[:, OWN_POSITION] = np.clip(positions / arena, 0.0, 1.0)
+    # ndarray.clip: the ufunc np.clip calls, without np.clip's dispatch layers.
+    obs[:, OWN_POSITION] = (positions / arena).clip(0.0, 1.0)
     obs[:, FIRE_BELOW] = fire_below
-    obs[:, TEAMMATE_POSITION] = np.clip(teammates / arena, 0.0, 1.0)
+    obs[:, TEAMMATE_POSITION] = (teammates / arena).clip(0.0, 1.0)
     known = fires.shape[1] if fires.ndim == 3 else 0
     if known:
         scaled = fires / arena
         obs[:, NEAREST_FIRE] = scaled[:, 0]
-        block = np.concatenate([scaled, np.ones((n, known, 1))], axis=2)
+        block = np.ones((n, known, FIRE_SLOT_SIZE))  # x, y, z, known flag
+        block[:, :, :3] = scaled
         obs[:, BASE_SIZE : BASE_SIZE + FIRE_SLOT_SIZE * known] = block.reshape(n, -1)
     if spec.observe_velocity:
         if velocities is None:
             raise ValueError("this spec observes velocity: pass velocities")
         top_speed = np.asarray(spec.top_speed, dtype=np.float64)
-        obs[:, -VELOCITY_SIZE:] = np.clip((velocities / top_speed + 1.0) / 2.0, 0.0, 1.0)
+        obs[:, -VELOCITY_SIZE:] = ((velocities / top_speed + 1.0) / 2.0).clip(0.0, 1.0)
     return obs.astype(np.float32)

@@ -61,6 +61,12 @@ TERMS = tuple(c for c in COMPONENTS if c not in MECHANISMS) + ("collision",)
 NORMALISED = ("proximity", "exploration", "energy")
 
 
+def row_norms(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean length along the last axis: the floats of ``np.linalg.norm(vectors, axis=-1)``
+    (its own products and sum), without its wrapper's cost on arrays a few drones long."""
+    return np.sqrt((vectors * vectors).sum(axis=-1))
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights and shapes of the reward terms.  Paper values are marked; the rest are
@@ -227,6 +233,7 @@ class ExplorationGrid:
         self.rate = rate
         self.values = np.ones(self.shape)
         self.visited = np.zeros(self.shape, dtype=bool)
+        self._last_cell = np.array(self.shape) - 1
 
     def reset(self) -> None:
         self.values[:] = 1.0
@@ -235,15 +242,15 @@ class ExplorationGrid:
     def cells(self, positions: np.ndarray) -> np.ndarray:
         """Cell indices (N, 2) under positions (N, ≥2), clipped to the grid."""
         index = np.floor(positions[:, :2] / self.cell_size).astype(int)
-        return np.clip(index, 0, np.array(self.shape) - 1)
+        return np.minimum(np.maximum(index, 0), self._last_cell)  # np.clip on integers
 
     def regenerate(self) -> None:
         np.minimum(self.values + self.rate, 1.0, out=self.values)
 
     def visit(self, cells: np.ndarray) -> np.ndarray:
         """Pay each drone its cell's value (split between drones sharing a cell), reset it."""
-        flat = np.ravel_multi_index(cells.T, self.shape)
-        sharers = np.bincount(flat, minlength=self.values.size)[flat]
+        flat = cells[:, 0] * self.shape[1] + cells[:, 1]  # row-major, as np.ravel_multi_index
+        sharers = (flat[:, None] == flat).sum(axis=1)  # drones in each drone's cell
         payout = self.values.ravel()[flat] / sharers
         self.values.ravel()[flat] = 0.0
         self.visited.ravel()[flat] = True
@@ -302,30 +309,32 @@ class RewardModel:
         proximity = self.proximity_raw(distance, step.safety_margin)
         self.grid.regenerate()
         exploration = self.grid.visit(self.grid.cells(step.positions))
-        change = np.sum((step.actions - self.previous_actions) ** 2, axis=1)
+        change = ((step.actions - self.previous_actions) ** 2).sum(axis=1)
         energy = np.maximum(change - self.energy_baseline, 0.0)
         self.energy_baseline += c.energy_ema * (change - self.energy_baseline)
         self.previous_actions = step.actions.copy()
 
-        raw = np.stack([proximity, exploration, energy], axis=1)
+        raw = np.empty((n, len(NORMALISED)))  # np.stack's columns, without its wrapper
+        raw[:, 0], raw[:, 1], raw[:, 2] = proximity, exploration, energy
         self.normalizer.update(raw)
         normalised = self.normalizer.normalize(raw)
 
-        half = step.box_half_extent
-        to_faces = np.concatenate([step.positions - half, step.arena_size - step.positions - half], axis=1)
-        edge = np.clip(1.0 - to_faces.min(axis=1) / c.edge_margin, 0.0, 1.0)
+        # The box's distance to the nearest of the six faces.  Subtracting the half extent after
+        # the minimum gives the same floats as before it: rounding is monotonic.
+        gaps = np.minimum(step.positions, step.arena_size - step.positions)
+        to_face = gaps.min(axis=1) - step.box_half_extent
+        edge = (1.0 - to_face / c.edge_margin).clip(0.0, 1.0)
         displacement = step.positions - step.previous_positions
-        moved = np.linalg.norm(displacement, axis=1)
+        moved = row_norms(displacement)
 
-        radial = step.previous_positions[:, :2] - step.nearest_fire_centre
-        radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
-        planar = displacement[:, :2]
-        tangential = planar - np.sum(planar * radial, axis=1, keepdims=True) * radial
-        lateral = np.where(
-            distance <= c.lateral_range,
-            np.minimum(np.linalg.norm(tangential, axis=1) / step.max_step_length, 1.0),
-            0.0,
-        )
+        lateral = np.zeros(n)
+        near = distance <= c.lateral_range
+        if near.any():
+            radial = step.previous_positions[:, :2] - step.nearest_fire_centre
+            radial /= np.maximum(row_norms(radial), 1e-9)[:, None]
+            planar = displacement[:, :2]
+            tangential = planar - (planar * radial).sum(axis=1)[:, None] * radial
+            lateral[near] = np.minimum(row_norms(tangential) / step.max_step_length, 1.0)[near]
 
         terms = {
             "proximity": c.proximity_weight * normalised[:, 0],
@@ -341,12 +350,12 @@ class RewardModel:
         }
         zero = np.zeros(n)
         terms = {
-            name: (value.astype(np.float64) if name == "collision" or c.enabled(name) else zero)
+            name: (value.astype(np.float64, copy=False) if name == "collision" or c.enabled(name) else zero)
             for name, value in terms.items()
         }
         reward = np.zeros(n)
         for value in terms.values():
-            reward = reward + value
+            reward += value
         return reward, terms
 
     def state_dict(self) -> dict:
@@ -363,7 +372,7 @@ def proximity_shape(
     distance = np.asarray(distance, dtype=np.float64)
     finite = np.where(np.isfinite(distance), distance, 1e6)
     gaussian = np.exp(-((finite - optimal) ** 2) / (2.0 * sigma**2))
-    inside = np.clip((margin - finite) / margin, 0.0, None) if margin > 0 else 0.0
+    inside = np.maximum((margin - finite) / margin, 0.0) if margin > 0 else 0.0  # np.clip(·, 0, None)
     return gaussian - danger * inside
 
 
@@ -418,10 +427,10 @@ class ImmediateRewardPredictor:
         velocity = seen.velocity
         change = (command - velocity) * (1.0 - np.exp(-self.control_period / self.velocity_lag))
         limit = self.max_acceleration * self.control_period
-        norm = np.linalg.norm(change[:, :2], axis=1, keepdims=True)
+        norm = row_norms(change[:, :2])[:, None]
         change[:, :2] *= np.minimum(1.0, limit / np.maximum(norm, 1e-9))
         vertical_limit = self.max_vertical_acceleration * self.control_period
-        change[:, 2] = np.clip(change[:, 2], -vertical_limit, vertical_limit)
+        change[:, 2] = change[:, 2].clip(-vertical_limit, vertical_limit)
         after = velocity + change
         return 0.5 * (velocity + after) * self.control_period, after
 
@@ -434,17 +443,17 @@ class ImmediateRewardPredictor:
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         c = self.config
         seen = decode(self.spec, observations)
-        actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        actions = np.asarray(actions, dtype=np.float64).clip(-1.0, 1.0)
         step, velocity = self._motion(seen, actions)
         after = seen.position + step
         fire = seen.nearest_fire
         known = seen.fire_known
         offset = np.maximum(np.abs(after[:, :2] - fire[:, :2]) - self.box_half_extent, 0.0)
-        distance = np.where(known, np.linalg.norm(offset, axis=1) - self.fire_radius, np.inf)
+        distance = np.where(known, row_norms(offset) - self.fire_radius, np.inf)
         prox = proximity_shape(
             distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
         )
-        moved = np.linalg.norm(step, axis=1)
+        moved = row_norms(step)
         score = np.zeros(len(after))
         if c.enabled("proximity"):
             score += c.proximity_weight * prox
@@ -470,11 +479,11 @@ class ImmediateRewardPredictor:
         next) or an arena face before it could stop; 0 where it can stop.  Graded, so that
         when every candidate is too late the hardest brake still wins."""
         towards = fires[:, :, :2] - position[:, None, :2]  # (B, K, 2)
-        centre_distance = np.linalg.norm(towards, axis=2)
+        centre_distance = row_norms(towards)
         towards /= np.maximum(centre_distance, 1e-9)[..., None]
-        closing = np.sum(velocity[:, None, :2] * towards, axis=2)  # (B, K)
+        closing = (velocity[:, None, :2] * towards).sum(axis=2)  # (B, K)
         offset = np.maximum(np.abs(position[:, None, :2] - fires[:, :, :2]) - self.box_half_extent, 0.0)
-        surface = np.linalg.norm(offset, axis=2) - self.fire_radius
+        surface = row_norms(offset) - self.fire_radius
         overrun = self._stopping_distance(closing, self.max_acceleration) - surface
         into_fire = np.where(fires_known, overrun, 0.0).max(axis=1, initial=0.0)
         if self.geofence:

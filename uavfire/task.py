@@ -16,7 +16,7 @@ import numpy as np
 
 from uavfire import observation as obs_layout
 from uavfire.fire import FireField
-from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs
+from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs, row_norms
 from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
 from uavfire.validation import NON_NEGATIVE, Choice, Flag, Integer, Number, check_fields
@@ -126,6 +126,9 @@ class StepOutcome:
     terminates when it is set."""
     distance_to_fire: np.ndarray
     """(N,) horizontal box-to-surface distance to the nearest lit fire (m)."""
+    surface_distances: np.ndarray
+    """(N, pool) the same distance to every pool fire (``inf``: unlit) after the step: what
+    ``get_observation`` needs, computed once."""
 
 
 def episode_success(truncated: bool, crash: str | None, fires_seen: int) -> bool:
@@ -165,8 +168,9 @@ class FireMonitoringTask:
             self.fence = (np.full(3, inset), physics.arena_size - inset)
         grid = self.reward.grid
         ix, iy = np.meshgrid(np.arange(grid.shape[0]), np.arange(grid.shape[1]), indexing="ij")
-        self._cell_centres = (np.stack([ix.ravel(), iy.ravel()], axis=1) + 0.5) * grid.cell_size
-        self.viewed = np.zeros(len(self._cell_centres), dtype=bool)
+        self._cell_x = (ix.ravel() + 0.5) * grid.cell_size  # cell centres, one array per axis
+        self._cell_y = (iy.ravel() + 0.5) * grid.cell_size
+        self.viewed = np.zeros(len(self._cell_x), dtype=bool)
         self.known = np.zeros(config.fire_pool_size, dtype=bool)
         self.level = config.curriculum_level
         self.step_count = 0
@@ -218,18 +222,19 @@ class FireMonitoringTask:
         self.step_count = 0
         self.crash = None
         self.crashed[:] = False
-        self.previous_positions = physics.drone_positions().copy()
+        positions = physics.drone_positions()
+        self.previous_positions = positions.copy()
         self.actions = np.zeros((self.num_drones, 3))
-        self._sense(physics.drone_positions())  # fires in sensor range at spawn are known
+        self._sense(self.surface_distances(positions))  # fires in sensor range at spawn are known
         self.viewed[:] = False
-        self._view(physics.drone_positions())
+        self._view(positions)
 
     def before_step(self, actions: np.ndarray, physics: ArenaPhysics) -> np.ndarray:
         """Validate and clip actions; returns the velocity setpoints (N, 3) in m/s."""
         actions = np.asarray(actions, dtype=np.float64).reshape(self.num_drones, 3)
-        if not np.all(np.isfinite(actions)):
+        if not np.isfinite(actions).all():
             raise ValueError(f"actions must be finite, got {actions.tolist()}")
-        self.actions = np.clip(actions, -1.0, 1.0)
+        self.actions = actions.clip(-1.0, 1.0)
         self.previous_positions = physics.drone_positions().copy()
         return physics.dynamics.setpoints_from_actions(self.actions)
 
@@ -244,19 +249,23 @@ class FireMonitoringTask:
         self.step_count += 1
         positions = physics.drone_positions()
         size = physics.arena_size
-        outside = np.any((positions < 0.0) | (positions > size), axis=1)
+        outside = ((positions < 0.0) | (positions > size)).any(axis=1)
         touched_boundary = touched_boundary | outside
         random_crash = rng.uniform(size=self.num_drones) < self.scenario.crash_probability
         self.crashed = touched_fire | touched_boundary | random_crash
-        for cause, mask in (("fire", touched_fire), ("boundary", touched_boundary), ("random", random_crash)):
-            if mask.any():
-                self.crash = cause
-                break
-        discoveries = self._sense(positions)
+        if self.crashed.any():
+            causes = (("fire", touched_fire), ("boundary", touched_boundary), ("random", random_crash))
+            for cause, mask in causes:
+                if mask.any():
+                    self.crash = cause
+                    break
+        surface = self.surface_distances(positions)
+        discoveries = self._sense(surface)
         self._view(positions)
         if self.fires.spread(self.scenario, rng, positions[:, :2], self.config.spread_drone_clearance):
             physics.set_fires(self.fires.centres, self.fires.lit)
-        distance, nearest = self.fire_distances(positions)
+            surface = self.surface_distances(positions)  # the new fires' columns
+        distance, nearest = self.fire_distances(positions, surface)
         rewards, terms = self.reward.compute(
             StepInputs(
                 positions=positions,
@@ -272,21 +281,37 @@ class FireMonitoringTask:
                 arena_size=size,
             )
         )
-        return StepOutcome(rewards=rewards, terms=terms, crash=self.crash, distance_to_fire=distance)
+        return StepOutcome(
+            rewards=rewards,
+            terms=terms,
+            crash=self.crash,
+            distance_to_fire=distance,
+            surface_distances=surface,
+        )
 
     # --------------------------------------------------------------- queries
-    def fire_distances(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per drone: horizontal box-to-surface distance to the nearest lit fire, and its centre."""
-        distances = self.fires.surface_distances(positions, self.box_half)
-        nearest = np.argmin(distances, axis=1)
-        rows = np.arange(len(positions))
-        return distances[rows, nearest], self.fires.centres[nearest]
+    def surface_distances(self, positions: np.ndarray) -> np.ndarray:
+        """(N, pool) horizontal distance from each drone's box to every fire's surface (``inf``:
+        unlit).  A step computes it once, for the sensing, the reward and the observation."""
+        return self.fires.surface_distances(positions, self.box_half)
 
-    def _sense(self, positions: np.ndarray) -> np.ndarray:
-        """Mark fires in sensor range as known; returns, per drone, the fires it is
-        the first of the team to see (ties go to the lower index)."""
-        in_range = self.fires.surface_distances(positions, self.box_half) <= self.config.sensor_range
-        new = in_range & ~self.known[None, :]
+    def fire_distances(
+        self, positions: np.ndarray, surface: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per drone: horizontal box-to-surface distance to the nearest lit fire, and its centre.
+        ``surface``: ``surface_distances(positions)`` if the caller has it."""
+        if surface is None:
+            surface = self.surface_distances(positions)
+        nearest = surface.argmin(axis=1)
+        return surface[np.arange(len(surface)), nearest], self.fires.centres[nearest]
+
+    def _sense(self, surface: np.ndarray) -> np.ndarray:
+        """Mark fires in sensor range (``surface``: the drones' ``surface_distances``) as known;
+        returns, per drone, the fires it is the first of the team to see (ties go to the
+        lower index)."""
+        new = (surface <= self.config.sensor_range) & ~self.known
+        if not new.any():
+            return np.zeros(len(new), dtype=int)
         first = np.zeros_like(new)
         seen = np.zeros(self.fires.pool_size, dtype=bool)
         for drone in range(self.num_drones):
@@ -295,24 +320,26 @@ class FireMonitoringTask:
         self.known |= seen
         return first.sum(axis=1)
 
-    def get_observation(self, physics: ArenaPhysics) -> np.ndarray:
-        """(N, ``spec.size``) float32, layout in ``uavfire.observation``."""
+    def get_observation(self, physics: ArenaPhysics, surface: np.ndarray | None = None) -> np.ndarray:
+        """(N, ``spec.size``) float32, layout in ``uavfire.observation``.  ``surface``: the
+        drones' ``surface_distances`` now, if the caller has them (``StepOutcome``)."""
         positions = physics.drone_positions()
         n = self.num_drones
-        lit_distance = self.fires.surface_distances(positions, self.box_half)
-        fire_below = lit_distance.min(axis=1) <= self.config.fire_below_range
+        if surface is None:
+            surface = self.surface_distances(positions)
+        fire_below = surface.min(axis=1) <= self.config.fire_below_range
         teammates = positions
         if n > 1:
-            between = np.linalg.norm(positions[:, None] - positions[None], axis=2)
-            np.fill_diagonal(between, np.inf)
-            teammates = positions[np.argmin(between, axis=1)]
+            between = row_norms(positions[:, None] - positions[None])
+            between.flat[:: n + 1] = np.inf  # np.fill_diagonal
+            teammates = positions[between.argmin(axis=1)]
         known = np.flatnonzero(self.known & self.fires.lit)
         fires = np.zeros((n, 0, 3))
         if len(known):
-            fire_xyz = np.zeros((len(known), 3))
+            fire_xyz = np.empty((len(known), 3))
             fire_xyz[:, :2] = self.fires.centres[known]
             fire_xyz[:, 2] = self.scenario.fire_height / 2
-            order = np.argsort(lit_distance[:, known], axis=1, kind="stable")
+            order = surface[:, known].argsort(axis=1, kind="stable")
             fires = fire_xyz[order[:, : self.config.max_visible_fires]]
         velocities = physics.drone_velocities() if self.config.observe_velocity else None
         observed = positions
@@ -340,5 +367,8 @@ class FireMonitoringTask:
         return int(self.viewed.sum())
 
     def _view(self, positions: np.ndarray) -> None:
-        gap = np.linalg.norm(self._cell_centres[None] - positions[:, None, :2], axis=2)
-        self.viewed |= (gap <= self.config.view_radius).any(axis=0)
+        """Mark the cells within ``view_radius`` of a drone (per axis: the floats of
+        ``np.linalg.norm`` over the (x, y) gap, on contiguous rows)."""
+        gap_x = self._cell_x - positions[:, 0:1]
+        gap_y = self._cell_y - positions[:, 1:2]
+        self.viewed |= (np.sqrt(gap_x * gap_x + gap_y * gap_y) <= self.config.view_radius).any(axis=0)
