@@ -254,3 +254,20 @@ def test_figures_scenarios_command(tmp_path):
     ]
     assert main(argv) == 0
     assert (tmp_path / "scenario_3.png").is_file() and (tmp_path / "scenarios.png").is_file()
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--scenarios", "9"], "scenario must be one of"),
+        (["--scenarios", *["1"] * 7], "at most 6 fit the sheet"),
+        (["--width", "0"], "--width must be 16..8192"),
+        (["--num-drones", "0"], "--num-drones must be 1..16"),
+        (["--camera", "nosuch", "--scenarios", "1", "--width", "32", "--height", "24"], "unknown camera"),
+    ],
+)
+def test_figures_scenarios_refuses_bad_arguments_before_writing(tmp_path, capsys, extra, message):
+    out = tmp_path / "new" / "figures"
+    assert main(["figures", "scenarios", "--out", str(out), *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()

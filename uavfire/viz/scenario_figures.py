@@ -117,10 +117,8 @@ def write_scenario_figures(
 
     scenarios = list(SCENARIOS) if scenarios is None else list(scenarios)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths, pictures = [], []
-    for scenario in scenarios:
-        picture = render_scenario(
+    pictures = [  # all rendered before the folder is made: a bad camera name leaves nothing
+        render_scenario(
             scenario,
             width=width,
             height=height,
@@ -130,20 +128,52 @@ def write_scenario_figures(
             shadows=shadows,
             antialias=antialias,
         )
+        for scenario in scenarios
+    ]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for scenario, picture in zip(scenarios, pictures):
         path = out_dir / f"scenario_{scenario}.png"
         imageio.imwrite(path, picture)
         log.info("wrote %s", path)
         paths.append(path)
-        pictures.append(picture)
     sheet = write_sheet(pictures, [scenario_title(s) for s in scenarios], out_dir / SHEET_NAME)
     log.info("wrote %s", sheet)
     paths.append(sheet)
     return paths
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Every argument checked before anything is written (``UserError``, one line)."""
+    from uavfire.errors import UserError
+    from uavfire.outputs import check_output_dir
+    from uavfire.scenarios import get_scenario
+
+    rows, columns = SHEET_LAYOUT
+    for scenario in args.scenarios or ():
+        try:
+            get_scenario(scenario)
+        except ValueError as error:
+            raise UserError(f"--scenarios: {error}") from None
+    if args.scenarios is not None and len(args.scenarios) > rows * columns:
+        raise UserError(f"--scenarios: at most {rows * columns} fit the sheet, got {len(args.scenarios)}")
+    for flag, value in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= value <= 8192:
+            raise UserError(f"{flag} must be 16..8192 pixels, got {value}")
+    if not 1 <= args.num_drones <= 16:
+        raise UserError(f"--num-drones must be 1..16, got {args.num_drones}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    try:
+        check_output_dir(args.out, "--out")
+    except ValueError as error:
+        raise UserError(str(error)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from uavfire.viz.render import GLBackendError
 
+    check_arguments(args)
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
     try:
         write_scenario_figures(
