@@ -10,20 +10,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.test_train import TINY as TRAIN_TINY
 from uavfire.cli import main
 from uavfire.training import selection
 from uavfire.training.config import TrainConfig, load_yaml, save_yaml
 
-TINY = {
-    "net_arch": [16, 16],
-    "batch_size": 32,
-    "checkpoint_every": 2,
-    "trajectory_every": 2,
-    "buffer_size": 5000,
-    "validation_every": 2,
-    "validation_episodes": 2,
-    "env_overrides": {"crash_probability": 0.0},
-}
+TINY = {**TRAIN_TINY, "validation_every": 2, "validation_episodes": 2}
 
 
 @pytest.fixture(scope="module")
