@@ -32,14 +32,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavfire.training.checkpoints import RunLock
-    from uavfire.training.config import load_yaml
+    from uavfire.training.config import TrainConfig, load_yaml
     from uavfire.training.selection import select_best
 
     folder = Path(args.run)
     if not (folder / "config.yaml").is_file() or not (folder / "models").is_dir():
         raise UserError(f"{str(folder)!r} is not a run folder with kept models (config.yaml and models/)")
     config = load_yaml(folder / "config.yaml", complete=True)
-    every = args.every if args.every is not None else (config.validation_every or 100)
+    # a run that did not choose (validation_every 0, or one older than the choice) gets the default
+    every = config.validation_every or TrainConfig().validation_every
+    every = args.every if args.every is not None else every
     lock = RunLock(folder)
     lock.acquire()
     try:
