@@ -6,7 +6,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -295,3 +302,81 @@ def test_a_failing_trial_is_retried_then_reported(local_ray, tmp_path: Path):
     assert "uavfire sweep: s6-baseline-seed1 failed; retrying" in progress
     assert "uavfire sweep: 1/2 done (0 before), 0 running, 1 failed, 1 retried, ETA 0s" in progress
     assert "FAILED s6-baseline-seed1: RuntimeError: injected failure, attempt 2" in progress
+
+
+# ------------------------------------------------------------------ on a Ray cluster of its own
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def ray_cluster():
+    """A Ray cluster started as a user starts one (``ray start --head``), in other processes:
+    yields its GCS and Ray Client addresses."""
+    ray_cli = Path(sys.executable).with_name("ray")
+    if not ray_cli.exists():
+        pytest.skip("the ray command line is not installed beside this Python")
+    gcs, client = _free_port(), _free_port()
+    temp = Path(tempfile.mkdtemp(prefix="uavfire-ray-", dir="/tmp"))  # Ray's socket paths are short
+    log = open(temp / "head.log", "w")
+    head = subprocess.Popen(
+        [ray_cli, "start", "--head", f"--port={gcs}", f"--ray-client-server-port={client}", "--num-cpus=2",
+         f"--temp-dir={temp}", "--include-dashboard=false", "--disable-usage-stats", "--block"],
+        stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while "will now block" not in (temp / "head.log").read_text():
+            assert head.poll() is None and time.monotonic() < deadline, (temp / "head.log").read_text()
+            time.sleep(0.5)
+        yield f"127.0.0.1:{gcs}", f"ray://127.0.0.1:{client}"
+    finally:
+        head.terminate()  # ray start --block stops the processes it started
+        try:
+            head.wait(90)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def _sweep_cli(*args: str) -> subprocess.CompletedProcess:
+    """``uavfire sweep`` in a process of its own: this one may hold a local Ray already."""
+    return subprocess.run(
+        [sys.executable, "-m", "uavfire.cli", "sweep", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_a_sweep_runs_unchanged_on_an_existing_cluster(ray_cluster, tmp_path: Path):
+    spec = tiny_spec(tmp_path, seeds=1, configs=["baseline"], baselines=["orbit"])
+    outs = {}
+    for address in ray_cluster:  # HOST:PORT, then through Ray Client
+        out = tmp_path / address.replace("://", "-").replace(":", "-")
+        done = _sweep_cli("--spec", str(spec), "--out", str(out), "--address", address)
+        assert done.returncode == 0, done.stderr
+        assert "0/2 done (0 before), 0 running, 0 failed" in done.stderr  # progress lines reach us
+        assert "2 ran, 0 skipped, 0 failed" in done.stderr
+        outs[address] = out
+    results = [read_csv(out / "results.csv") for out in outs.values()]
+    assert [len(rows) for rows in results] == [1, 1]
+    for column in ("success_rate", "fires_seen_mean", "cells_viewed_mean", "train_episodes"):
+        assert results[0][0][column] == results[1][0][column]  # the same trial, wherever it ran
+    again = _sweep_cli("--spec", str(spec), "--out", str(outs[ray_cluster[1]]), "--address", ray_cluster[1])
+    assert again.returncode == 0 and "all 2 job(s) already done; nothing to run" in again.stderr
+
+
+def test_an_address_without_a_cluster_is_a_one_line_error(tmp_path: Path, capsys):
+    spec = tiny_spec(tmp_path)
+    port = _free_port()  # nothing listens there
+    for address, message in (
+        (f"127.0.0.1:{port}", f"cannot connect to the Ray cluster at '127.0.0.1:{port}': "),
+        (f"ray://127.0.0.1:{port}", f"cannot connect to the Ray cluster at 'ray://127.0.0.1:{port}': "),
+        ("cluster-7", "--address 'cluster-7': expected auto, HOST:PORT or ray://HOST:PORT"),
+    ):
+        out = tmp_path / "sweep"
+        assert main(["sweep", "--spec", str(spec), "--out", str(out), "--address", address]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+        assert not out.exists()

@@ -130,4 +130,3 @@ def check_fields(instance: Any, rules: dict[str, Any]) -> None:
     that breaks it)."""
     for name, rule in rules.items():
         rule.check(name, getattr(instance, name))
-

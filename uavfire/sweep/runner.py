@@ -18,6 +18,7 @@ import json
 import logging
 import os
 import shutil
+import socket
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -34,6 +35,8 @@ from uavfire.training.checkpoints import RunLock
 OBJECT_STORE_BYTES = 200 * 1024**2
 """A local Ray's object store: the trials pass only small payloads and metrics."""
 PROGRESS_EVERY_S = 60.0
+CONNECT_TIMEOUT_S = 10.0
+"""How long ``--address`` may take to answer a TCP connection before the sweep gives up."""
 
 
 class SweepLock(RunLock):
@@ -172,17 +175,42 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
     """Connect this process to Ray; True when it started (and must shut down) a local one."""
     import ray
 
+    if address is not None:
+        check_address(address)
     if ray.is_initialized():
         return False
     quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
     if address is None:
         ray.init(num_cpus=num_cpus or os.cpu_count(), object_store_memory=OBJECT_STORE_BYTES, **quiet)
         return True
+    options: dict[str, Any] = {"log_to_driver": False}
+    if address.startswith("ray://"):
+        # through Ray Client the Tuner runs on the cluster and prints the progress lines there:
+        # Ray forwards them, so quieten what else its workers print (Ray's tables, progress bars)
+        quiet_env = {"RAY_AIR_NEW_OUTPUT": "0", "TQDM_DISABLE": "1"}
+        options = {"log_to_driver": True, "runtime_env": {"env_vars": quiet_env}}
     try:
-        ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+        ray.init(address=address, logging_level=logging.WARNING, **options)
     except (ConnectionError, RuntimeError, ValueError) as error:
         raise UserError(f"cannot connect to the Ray cluster at {address!r}: {error}") from None
     return True
+
+
+def check_address(address: str) -> None:
+    """A one-line error unless ``address`` is ``auto`` or a HOST:PORT (``ray://`` optional)
+    where something accepts connections: Ray itself waits without end for a cluster that
+    is not there."""
+    if address == "auto":  # Ray finds the cluster this machine runs, or says there is none
+        return
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UserError(f"--address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        where = f"{host}:{port}"
+        raise UserError(f"cannot connect to the Ray cluster at {address!r}: {reason} at {where}") from None
 
 
 def _run_trials(
@@ -218,7 +246,7 @@ def _run_trials(
                 storage_path=str(out / "ray"),
                 verbose=0,
                 failure_config=tune.FailureConfig(max_failures=spec.max_failures),
-                callbacks=[_progress(len(pending), len(report.skipped), stream)],
+                callbacks=[_progress(len(pending), len(report.skipped), _callback_stream(stream))],
             ),
         )
         errors = {}
@@ -253,7 +281,7 @@ def _one_line(error: BaseException) -> str:
     return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
 
 
-def _progress(total: int, skipped: int, stream: TextIO | None):
+def _progress(total: int, skipped: int, stream: TextIO | str | None):
     from ray import tune
 
     class Progress(tune.Callback):
@@ -309,9 +337,23 @@ def _progress(total: int, skipped: int, stream: TextIO | None):
     return Progress()
 
 
-def _say(stream: TextIO | None, text: str) -> None:
+STDERR = "stderr"
+"""A stream named, not held: the standard error of whichever process prints."""
+
+
+def _callback_stream(stream: TextIO | None) -> TextIO | str | None:
+    """Where the progress callback prints.  Through Ray Client (``ray://``) the Tuner and
+    its callbacks run in an actor on the cluster, so they cannot carry this process's
+    stream (open files do not pickle): they print to that actor's standard error, which
+    Ray forwards to this terminal."""
+    from ray.util.client import ray as client
+
+    return STDERR if stream is not None and client.is_connected() else stream
+
+
+def _say(stream: TextIO | str | None, text: str) -> None:
     if stream is not None:
-        print(f"uavfire sweep: {text}", file=stream, flush=True)
+        print(f"uavfire sweep: {text}", file=sys.stderr if stream == STDERR else stream, flush=True)
 
 
 def _duration(seconds: float) -> str:

@@ -172,7 +172,10 @@ def select_best(
             rows.append(row)
         else:
             todo.append((episode, path, digest))
-    bar = tqdm(total=len(models), initial=len(rows), unit="model", file=sys.stderr, disable=not progress)
+    # with progress on, tqdm's own settings apply (TQDM_DISABLE=1 hides the bar, as a sweep on
+    # a Ray Client cluster sets)
+    quiet = {} if progress else {"disable": True}
+    bar = tqdm(total=len(models), initial=len(rows), unit="model", file=sys.stderr, **quiet)
     bar.set_description("validating")
     try:
         for episode, path, digest in todo:

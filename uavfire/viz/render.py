@@ -323,5 +323,3 @@ class SceneRenderer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
