@@ -380,3 +380,30 @@ def test_an_address_without_a_cluster_is_a_one_line_error(tmp_path: Path, capsys
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1
         assert not out.exists()
+
+
+def test_the_eta_is_paced_by_the_trials_that_train(monkeypatch):
+    pytest.importorskip("ray")
+    from types import SimpleNamespace
+
+    from uavfire.sweep import runner
+
+    clock = [0.0]
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
+    lines = io.StringIO()
+    training = {"s6-baseline-seed0", "s6-baseline-seed1", "s5-baseline-seed0"}
+    progress = runner._progress(5, 0, lines, training=training)
+
+    def trial(job):
+        return SimpleNamespace(config={"job": job})
+
+    progress.on_trial_complete(0, [], trial("s6-baselines"))  # a minute's job says little
+    clock[0] = 60.0
+    progress.on_trial_complete(0, [], trial("s5-baselines"))
+    assert lines.getvalue().splitlines()[-1].endswith("2/5 done (0 before), 0 running, 0 failed, ETA 1m30s")
+    clock[0] = 1260.0  # the first trial ends after 21 minutes: two trials are left
+    progress.on_trial_complete(0, [], trial("s6-baseline-seed0"))
+    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 0 failed, ETA 42m00s")
+    clock[0] = 1500.0
+    progress.on_trial_error(0, [], trial("s6-baseline-seed1"))  # a failed trial ends too
+    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 1 failed, ETA 12m30s")

@@ -246,7 +246,14 @@ def _run_trials(
                 storage_path=str(out / "ray"),
                 verbose=0,
                 failure_config=tune.FailureConfig(max_failures=spec.max_failures),
-                callbacks=[_progress(len(pending), len(report.skipped), _callback_stream(stream))],
+                callbacks=[
+                    _progress(
+                        len(pending),
+                        len(report.skipped),
+                        _callback_stream(stream),
+                        training={name for name, payload in pending.items() if payload["kind"] == "train"},
+                    )
+                ],
             ),
         )
         errors = {}
@@ -281,7 +288,9 @@ def _one_line(error: BaseException) -> str:
     return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
 
 
-def _progress(total: int, skipped: int, stream: TextIO | str | None):
+def _progress(total: int, skipped: int, stream: TextIO | str | None, training: set[str] = frozenset()):
+    """The progress callback.  ``training``: the jobs that train; the ETA is paced by them
+    alone once one has finished (a baselines job takes a minute, a trial twenty)."""
     from ray import tune
 
     class Progress(tune.Callback):
@@ -294,11 +303,16 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None):
             self.done = 0
             self.failed = 0
             self.retried = 0
+            self.ended: set[str] = set()  # done or failed
 
         def line(self) -> str:
             elapsed = time.perf_counter() - self.started
             left = total - self.done - self.failed
-            eta = _duration(elapsed / self.done * left) if self.done and left else "–"
+            paced, paced_left = len(self.ended & training), len(training - self.ended)
+            if paced and paced_left:
+                eta = _duration(elapsed / paced * paced_left)
+            else:
+                eta = _duration(elapsed / self.done * left) if self.done and left else "–"
             if not left:
                 eta = "0s"
             retried = f", {self.retried} retried" if self.retried else ""
@@ -317,6 +331,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None):
 
         def on_trial_complete(self, iteration, trials, trial, **info):
             self.running.discard(trial.config["job"])
+            self.ended.add(trial.config["job"])
             self.done += 1
             self.show()
 
@@ -327,6 +342,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None):
 
         def on_trial_error(self, iteration, trials, trial, **info):
             self.running.discard(trial.config["job"])
+            self.ended.add(trial.config["job"])
             self.failed += 1
             self.show()
 
