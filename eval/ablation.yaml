@@ -1,6 +1,6 @@
 # The paper's ablation (Figure 6): every scenario x the 11 configurations (baseline and each
 # of the ten reward components removed), one seed per cell; raise seeds where the budget allows.
-#   uavfire sweep --spec eval/ablation.yaml --out runs/ablation
+#   uavfire sweep --spec eval/ablation.yaml --out results/ablation
 # Same keys as eval/sweep.yaml (uavfire/sweep/spec.py, SweepSpec); flags override.
 
 scenarios: 1-6

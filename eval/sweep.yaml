@@ -1,5 +1,5 @@
 # The main sweep of issue 13: every scenario, five seeds, the full default schedule.
-#   uavfire sweep --spec eval/sweep.yaml --out runs/sweep
+#   uavfire sweep --spec eval/sweep.yaml --out results/sweep
 # Flags override any value here (e.g. --scenarios 5,6 --seeds 2); rerunning the same command
 # skips finished trials and resumes interrupted ones.  Keys: uavfire/sweep/spec.py (SweepSpec).
 

@@ -1,10 +1,10 @@
 """``uavfire sweep``: train and evaluate every (scenario, configuration, seed) of a grid as
 Ray Tune trials, then write ``results.csv``, ``summary.csv``, ``results.md`` and the figures.
 
-    uavfire sweep --spec eval/sweep.yaml --out runs/sweep                 # 6 scenarios × 5 seeds
-    uavfire sweep --spec eval/ablation.yaml --out runs/ablation           # 6 × 11 configurations
+    uavfire sweep --spec eval/sweep.yaml --out results/sweep                 # 6 scenarios × 5 seeds
+    uavfire sweep --spec eval/ablation.yaml --out results/ablation           # 6 × 11 configurations
     uavfire sweep --scenarios 6 --seeds 2 --configs baseline,no_discovery --episodes 200 --out runs/s6
-    uavfire sweep --spec eval/sweep.yaml --out runs/sweep --address auto  # on a running Ray cluster
+    uavfire sweep --spec eval/sweep.yaml --out results/sweep --address auto  # on a running Ray cluster
 
 Precedence: built-in defaults < ``--spec FILE.yaml`` < flags.  Rerunning the same command
 skips finished trials and resumes interrupted ones (``uavfire.sweep.runner``).
