@@ -255,7 +255,12 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     assert sorted(p.name for p in (out / "baselines" / "s6").iterdir()) == ["orbit.json", "random.json"]
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]
-    assert "| 6 | no_discovery | 2 |" in (out / "results.md").read_text()
+    table = (out / "results.md").read_text()
+    assert "| 6 | no_discovery | 2 |" in table and "\nPer trial:\n" in table
+    assert table.count("\n| 6 | ") == 2 + 4  # the two cells, then the four trials
+    for row in results:
+        line = f"| 6 | {row['config']} | {row['seed']} | 2 | {100 * float(row['success_rate']):.1f} % |"
+        assert line in table  # the model of episode 2 (of 2) chosen, then its evaluation
     assert json.loads((out / "failures.json").read_text()) == []
 
     finished = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "evals").rglob("*.json")}

@@ -1,7 +1,7 @@
 """A sweep folder's tables: ``results.csv`` (one row per finished trial), ``summary.csv``
 (per scenario and configuration: IQM over seeds, its 95 % stratified bootstrap interval
 and the probability of improvement over ``baseline``) and ``results.md`` (the README's
-results table, rendered from ``summary.csv`` and the baselines' JSON).
+results tables: ``summary.csv`` beside the baselines' JSON, then one line per trial).
 
 Every trial's evaluation JSON (``DIR/evals/sN/CONFIG/seedS.json``) is the source: the
 tables are rebuilt from them each time, atomically.
@@ -218,10 +218,40 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
     return "\n".join(lines) + "\n"
 
 
+def trials_table(rows: list[dict[str, Any]]) -> str:
+    """One line per trial of ``rows`` (:func:`collect`'s, or ``results.csv`` read back): the
+    model the run delivered, then its evaluation."""
+    lines = [
+        "| scenario | configuration | seed | model chosen (episode) | success | crashes fire/boundary/random "
+        "| fires seen | cells viewed | distance to fire (m) | train time |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        crashes = "/".join(str(int(float(row[f"crash_causes_{c}"]))) for c in ("fire", "boundary", "random"))
+        wall = row.get("train_wall_s")
+        lines.append(
+            "| {} | {} | {} | {} | {:.1f} % | {} | {:.2f} | {:.0f} | {:.2f} | {} |".format(
+                row["scenario"],
+                row["config"],
+                row["seed"],
+                row.get("selected_episode") if _finite(row.get("selected_episode")) else "–",
+                100 * float(row["success_rate"]),
+                crashes,
+                float(row["fires_seen_mean"]),
+                float(row["cells_viewed_mean"]),
+                float(row["distance_to_fire_mean"]),
+                f"{float(wall) / 60:.1f} min" if _finite(wall) else "–",
+            )
+        )
+    return "\n".join(lines) + "\n"
+
+
 def write_markdown(out: str | Path) -> Path:
-    """``DIR/results.md``: :func:`markdown_table` of ``DIR/summary.csv``."""
+    """``DIR/results.md``: :func:`markdown_table` of ``DIR/summary.csv``, then
+    :func:`trials_table` of the finished trials."""
     out = Path(out)
     path = out / "results.md"
     text = markdown_table(read_summary(out), read_baselines(out))
+    text += "\nPer trial:\n\n" + trials_table(collect(out))
     atomic_write_text(path, text)
     return path
