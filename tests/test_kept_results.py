@@ -1,0 +1,53 @@
+"""The sweep kept in ``results/sweep``: its tables are what its evaluation files give, every
+trial keeps the record of its training, and the README shows its table as written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from uavfire.sweep.jobs import read_complete
+from uavfire.sweep.results import write_tables
+
+REPO = Path(__file__).resolve().parent.parent
+KEPT = REPO / "results" / "sweep"
+TABLES = ("results.csv", "summary.csv", "results.md")
+
+
+def _evaluations() -> list[Path]:
+    return sorted((KEPT / "evals").glob("s*/*/seed*.json"))
+
+
+def test_the_kept_tables_rebuild_from_the_kept_evaluations(tmp_path: Path):
+    copy = tmp_path / "sweep"
+    copy.mkdir()
+    shutil.copy(KEPT / "sweep.json", copy)
+    for part in ("evals", "baselines"):
+        shutil.copytree(KEPT / part, copy / part)
+    write_tables(copy)
+    for name in TABLES:
+        assert (copy / name).read_text() == (KEPT / name).read_text(), f"{name} is not what evals/ give"
+
+
+def test_every_kept_trial_is_whole_and_keeps_its_training_record():
+    settings = json.loads((KEPT / "sweep.json").read_text())
+    evaluations = _evaluations()
+    assert evaluations, "results/sweep holds no finished trial"
+    for path in evaluations:
+        scenario = int(path.parent.parent.name[1:])
+        summary = read_complete(
+            path, scenario=scenario, episodes=settings["eval_episodes"], seed=settings["eval_seed"]
+        )
+        assert summary is not None, f"{path} is not a whole evaluation of this sweep's settings"
+        run = KEPT / "runs" / path.parent.parent.name / path.parent.name / path.stem
+        for name in ("config.yaml", "metrics.csv", "validation.csv", "models/best.json"):
+            assert (run / name).is_file(), f"{run / name} is missing"
+        best = json.loads((run / "models" / "best.json").read_text())
+        assert best["episode"] == summary["sweep"]["selected_episode"]
+        assert len((run / "metrics.csv").read_text().splitlines()) == summary["sweep"]["train_episodes"] + 1
+
+
+def test_the_readme_shows_the_kept_table_as_written():
+    table = (KEPT / "results.md").read_text()
+    assert table in (REPO / "README.md").read_text()
