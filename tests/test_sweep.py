@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -316,19 +317,33 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+@dataclass
+class Cluster:
+    addresses: tuple[str, str]  # its GCS address, then its Ray Client address
+    temp: Path
+
+    def client_logs(self) -> str:
+        """The tails of what Ray Client's servers on the head wrote: a failure shows why."""
+        logs = sorted((self.temp / "session_latest" / "logs").glob("ray_client_server*"))
+        return "".join(f"\n== {log.name}:\n{log.read_text(errors='replace')[-2000:]}" for log in logs)
+
+
 @pytest.fixture
 def ray_cluster():
-    """A Ray cluster started as a user starts one (``ray start --head``), in other processes:
-    yields its GCS and Ray Client addresses."""
+    """A Ray cluster started as a user starts one (``ray start --head``), in other processes,
+    as this machine's only Ray while the test runs."""
+    ray = pytest.importorskip("ray")
     ray_cli = Path(sys.executable).with_name("ray")
     if not ray_cli.exists():
         pytest.skip("the ray command line is not installed beside this Python")
+    ray.shutdown()  # this module's local Ray, if a test before started it
     gcs, client = _free_port(), _free_port()
     temp = Path(tempfile.mkdtemp(prefix="uavfire-ray-", dir="/tmp"))  # Ray's socket paths are short
     log = open(temp / "head.log", "w")
     head = subprocess.Popen(
         [ray_cli, "start", "--head", f"--port={gcs}", f"--ray-client-server-port={client}", "--num-cpus=2",
-         f"--temp-dir={temp}", "--include-dashboard=false", "--disable-usage-stats", "--block"],
+         f"--object-store-memory={200 * 1024**2}", f"--temp-dir={temp}", "--include-dashboard=false",
+         "--disable-usage-stats", "--block"],
         stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
     )  # fmt: skip
     try:
@@ -336,7 +351,7 @@ def ray_cluster():
         while "will now block" not in (temp / "head.log").read_text():
             assert head.poll() is None and time.monotonic() < deadline, (temp / "head.log").read_text()
             time.sleep(0.5)
-        yield f"127.0.0.1:{gcs}", f"ray://127.0.0.1:{client}"
+        yield Cluster((f"127.0.0.1:{gcs}", f"ray://127.0.0.1:{client}"), temp)
     finally:
         head.terminate()  # ray start --block stops the processes it started
         try:
@@ -354,13 +369,13 @@ def _sweep_cli(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def test_a_sweep_runs_unchanged_on_an_existing_cluster(ray_cluster, tmp_path: Path):
+def test_a_sweep_runs_unchanged_on_an_existing_cluster(ray_cluster: Cluster, tmp_path: Path):
     spec = tiny_spec(tmp_path, seeds=1, configs=["baseline"], baselines=["orbit"])
     outs = {}
-    for address in ray_cluster:  # HOST:PORT, then through Ray Client
+    for address in ray_cluster.addresses:  # HOST:PORT, then through Ray Client
         out = tmp_path / address.replace("://", "-").replace(":", "-")
         done = _sweep_cli("--spec", str(spec), "--out", str(out), "--address", address)
-        assert done.returncode == 0, done.stderr
+        assert done.returncode == 0, done.stderr + ray_cluster.client_logs()
         assert "0/2 done (0 before), 0 running, 0 failed" in done.stderr  # progress lines reach us
         assert "2 ran, 0 skipped, 0 failed" in done.stderr
         outs[address] = out
@@ -368,8 +383,52 @@ def test_a_sweep_runs_unchanged_on_an_existing_cluster(ray_cluster, tmp_path: Pa
     assert [len(rows) for rows in results] == [1, 1]
     for column in ("success_rate", "fires_seen_mean", "cells_viewed_mean", "train_episodes"):
         assert results[0][0][column] == results[1][0][column]  # the same trial, wherever it ran
-    again = _sweep_cli("--spec", str(spec), "--out", str(outs[ray_cluster[1]]), "--address", ray_cluster[1])
-    assert again.returncode == 0 and "all 2 job(s) already done; nothing to run" in again.stderr
+    client = ray_cluster.addresses[1]
+    again = _sweep_cli("--spec", str(spec), "--out", str(outs[client]), "--address", client)
+    assert again.returncode == 0, again.stderr + ray_cluster.client_logs()
+    assert "all 2 job(s) already done; nothing to run" in again.stderr
+
+
+def test_a_ray_client_server_that_dies_as_it_starts_is_tried_again(monkeypatch, capsys):
+    ray = pytest.importorskip("ray")
+    from uavfire.sweep import runner
+
+    died = RuntimeError(
+        "Starting Ray client server failed. See ray_client_server_23000.err for detailed logs."
+    )
+    calls = []
+
+    def init(**kwargs):
+        calls.append(kwargs["address"])
+        if len(calls) < len(outcomes):
+            raise outcomes[len(calls) - 1]
+
+    monkeypatch.setattr(ray, "init", init)
+    monkeypatch.setattr(ray, "shutdown", lambda: None)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(runner, "check_address", lambda address: None)
+    monkeypatch.setattr(runner, "CLIENT_RETRY_S", 0.0)
+    address = "ray://127.0.0.1:10001"
+    outcomes = [died, ConnectionAbortedError("Proxy failed to Connect to backend! Check ..."), None]
+    assert runner.connect(address, None) is True and len(calls) == 3  # the third connection holds
+    err = capsys.readouterr().err
+    assert "failed to start a Ray Client server; connecting again (2/3)" in err and "(3/3)" in err
+    calls.clear()
+    outcomes = [died, died, died, None]
+    with pytest.raises(
+        UserError, match=r"^cannot connect to the Ray cluster at 'ray://127.0.0.1:10001': Starting"
+    ):
+        runner.connect(address, None)
+    assert len(calls) == runner.CLIENT_ATTEMPTS
+    calls.clear()
+    outcomes = [died, None]  # a GCS address does not go through Ray Client: no second try
+    with pytest.raises(UserError):
+        runner.connect("127.0.0.1:6379", None)
+    calls.clear()
+    outcomes = [RuntimeError("Version mismatch: the cluster runs Ray 2.9"), None]  # not a dying server
+    with pytest.raises(UserError, match="Version mismatch"):
+        runner.connect(address, None)
+    assert len(calls) == 1
 
 
 def test_an_address_without_a_cluster_is_a_one_line_error(tmp_path: Path, capsys):

@@ -37,6 +37,13 @@ OBJECT_STORE_BYTES = 200 * 1024**2
 PROGRESS_EVERY_S = 60.0
 CONNECT_TIMEOUT_S = 10.0
 """How long ``--address`` may take to answer a TCP connection before the sweep gives up."""
+CLIENT_ATTEMPTS = 3
+"""Connections tried through Ray Client (``ray://``): the cluster starts a server process for
+each, which at times dies as it starts ("Starting Ray client server failed"); a new
+connection gets a new one."""
+CLIENT_RETRY_S = 2.0
+CLIENT_SERVER_FAILED = ("Starting Ray client server failed", "Proxy failed to Connect to backend")
+"""How Ray Client says that the server process it started for this connection died."""
 
 
 class SweepLock(RunLock):
@@ -189,11 +196,24 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
         # Ray forwards them, so quieten what else its workers print (Ray's tables, progress bars)
         quiet_env = {"RAY_AIR_NEW_OUTPUT": "0", "TQDM_DISABLE": "1"}
         options = {"log_to_driver": True, "runtime_env": {"env_vars": quiet_env}}
-    try:
-        ray.init(address=address, logging_level=logging.WARNING, **options)
-    except (ConnectionError, RuntimeError, ValueError) as error:
-        raise UserError(f"cannot connect to the Ray cluster at {address!r}: {error}") from None
-    return True
+    attempts = CLIENT_ATTEMPTS if address.startswith("ray://") else 1
+    attempt = 1
+    while True:
+        try:
+            ray.init(address=address, logging_level=logging.WARNING, **options)
+            return True
+        except (ConnectionError, RuntimeError, ValueError) as error:
+            if not any(sign in str(error) for sign in CLIENT_SERVER_FAILED) or attempt == attempts:
+                raise UserError(f"cannot connect to the Ray cluster at {address!r}: {error}") from None
+        ray.shutdown()
+        attempt += 1
+        print(
+            f"uavfire sweep: the cluster at {address} failed to start a Ray Client server; "
+            f"connecting again ({attempt}/{attempts})",
+            file=sys.stderr,
+            flush=True,
+        )
+        time.sleep(CLIENT_RETRY_S)
 
 
 def check_address(address: str) -> None:
