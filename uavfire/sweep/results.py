@@ -132,7 +132,7 @@ def write_tables(out: str | Path) -> list[Path]:
         columns += [key for key in row if key not in columns]
     atomic_write_text(out / "results.csv", _csv_text(rows, columns))
     atomic_write_text(out / "summary.csv", _csv_text(summarize(rows), summary_columns()))
-    return [out / "results.csv", out / "summary.csv", write_markdown(out)]
+    return [out / "results.csv", out / "summary.csv", write_markdown(out, rows)]
 
 
 # ---------------------------------------------------------------- reading back
@@ -246,12 +246,12 @@ def trials_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_markdown(out: str | Path) -> Path:
+def write_markdown(out: str | Path, rows: list[dict[str, Any]] | None = None) -> Path:
     """``DIR/results.md``: :func:`markdown_table` of ``DIR/summary.csv``, then
-    :func:`trials_table` of the finished trials."""
+    :func:`trials_table` of the finished trials (``rows``, when already collected)."""
     out = Path(out)
     path = out / "results.md"
     text = markdown_table(read_summary(out), read_baselines(out))
-    text += "\nPer trial:\n\n" + trials_table(collect(out))
+    text += "\nPer trial:\n\n" + trials_table(collect(out) if rows is None else rows)
     atomic_write_text(path, text)
     return path
