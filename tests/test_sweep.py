@@ -469,5 +469,42 @@ def test_the_eta_is_paced_by_the_trials_that_train(monkeypatch):
     progress.on_trial_complete(0, [], trial("s6-baseline-seed0"))
     assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 0 failed, ETA 42m00s")
     clock[0] = 1500.0
-    progress.on_trial_error(0, [], trial("s6-baseline-seed1"))  # a failed trial ends too
-    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 1 failed, ETA 12m30s")
+    progress.on_trial_error(0, [], trial("s6-baseline-seed1"))  # ends, but does not pace
+    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 1 failed, ETA 21m00s")
+
+
+def test_the_eta_counts_the_trials_that_run_side_by_side(monkeypatch):
+    pytest.importorskip("ray")
+    from types import SimpleNamespace
+
+    from uavfire.sweep import runner
+
+    clock = [0.0]
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
+    lines = io.StringIO()
+    jobs = [f"s1-baseline-seed{seed}" for seed in range(4)]
+    progress = runner._progress(4, 0, lines, training=set(jobs))
+
+    def trial(job):
+        return SimpleNamespace(config={"job": job})
+
+    def last():
+        return lines.getvalue().splitlines()[-1]
+
+    progress.on_trial_start(0, [], trial(jobs[0]))
+    progress.on_trial_start(0, [], trial(jobs[1]))
+    assert last().endswith("0/4 done (0 before), 2 running, 0 failed, ETA –")
+    clock[0] = 1800.0  # the first ends after 30 min; the second is as old: two more, side by side
+    progress.on_trial_complete(0, [], trial(jobs[0]))
+    assert last().endswith("1/4 done (0 before), 1 running, 0 failed, ETA 30m00s")
+    progress.on_trial_start(0, [], trial(jobs[2]))
+    clock[0] = 1900.0  # 31 min 40 s: the mean; the third has run 100 s, the fourth waits
+    progress.on_trial_complete(0, [], trial(jobs[1]))
+    assert last().endswith("2/4 done (0 before), 1 running, 0 failed, ETA 30m50s")
+    progress.on_trial_start(0, [], trial(jobs[3]))
+    clock[0] = 2500.0  # between events the ETA falls as the running trials age
+    progress.show()
+    assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 20m50s")
+    clock[0] = 9000.0  # older than the mean: the ETA does not go below nothing
+    progress.show()
+    assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 0s")

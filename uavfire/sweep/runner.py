@@ -14,6 +14,7 @@ Ray Tune trial, on a local Ray or an existing cluster, then the tables and figur
 
 from __future__ import annotations
 
+import heapq
 import json
 import logging
 import os
@@ -309,8 +310,9 @@ def _one_line(error: BaseException) -> str:
 
 
 def _progress(total: int, skipped: int, stream: TextIO | str | None, training: set[str] = frozenset()):
-    """The progress callback.  ``training``: the jobs that train; the ETA is paced by them
-    alone once one has finished (a baselines job takes a minute, a trial twenty)."""
+    """The progress callback.  ``training``: the jobs that train; once one has finished,
+    the ETA is paced by them alone (a baselines job takes a minute, a trial twenty), as
+    many side by side as have been seen running at once."""
     from ray import tune
 
     class Progress(tune.Callback):
@@ -324,34 +326,58 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             self.failed = 0
             self.retried = 0
             self.ended: set[str] = set()  # done or failed
+            self.began: dict[str, float] = {}  # when each running job started
+            self.took: list[float] = []  # how long each finished training trial ran
+            self.slots = 1  # the most training trials seen running at once
 
         def line(self) -> str:
-            elapsed = time.perf_counter() - self.started
+            now = time.perf_counter()
             left = total - self.done - self.failed
-            paced, paced_left = len(self.ended & training), len(training - self.ended)
-            if paced and paced_left:
-                eta = _duration(elapsed / paced * paced_left)
-            else:
-                eta = _duration(elapsed / self.done * left) if self.done and left else "–"
             if not left:
                 eta = "0s"
+            elif self.took and training - self.ended:
+                eta = _duration(self.training_left(now))
+            else:
+                eta = _duration((now - self.started) / self.done * left) if self.done else "–"
             retried = f", {self.retried} retried" if self.retried else ""
             return (
                 f"{self.done + skipped}/{total + skipped} done ({skipped} before), "
                 f"{len(self.running)} running, {self.failed} failed{retried}, ETA {eta}"
             )
 
+        def training_left(self, now: float) -> float:
+            """The training trials left, laid out on as many slots as have run side by side:
+            a running one needs a mean trial's time less its age, a waiting one a whole mean
+            trial on the slot that frees first."""
+            mean = sum(self.took) / len(self.took)
+            running = [job for job in self.running if job in training]
+            free = [max(mean - (now - self.began.get(job, self.started)), 0.0) for job in running]
+            free += [0.0] * max(self.slots - len(free), 0)
+            heapq.heapify(free)
+            for _ in range(len(training - self.ended) - len(running)):
+                heapq.heapreplace(free, free[0] + mean)
+            return max(free)
+
+        def end(self, job: str, *, finished: bool) -> None:
+            self.running.discard(job)
+            self.ended.add(job)
+            began = self.began.pop(job, self.started)
+            if finished and job in training:  # a failed trial's time is not a trial's
+                self.took.append(time.perf_counter() - began)
+
         def show(self) -> None:
             self.last = time.perf_counter()
             _say(stream, self.line())
 
         def on_trial_start(self, iteration, trials, trial, **info):
-            self.running.add(trial.config["job"])
+            job = trial.config["job"]
+            self.running.add(job)
+            self.began[job] = time.perf_counter()
+            self.slots = max(self.slots, len(self.running & training))
             self.show()
 
         def on_trial_complete(self, iteration, trials, trial, **info):
-            self.running.discard(trial.config["job"])
-            self.ended.add(trial.config["job"])
+            self.end(trial.config["job"], finished=True)
             self.done += 1
             self.show()
 
@@ -361,8 +387,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             _say(stream, f"{trial.config['job']} failed; retrying")
 
         def on_trial_error(self, iteration, trials, trial, **info):
-            self.running.discard(trial.config["job"])
-            self.ended.add(trial.config["job"])
+            self.end(trial.config["job"], finished=False)
             self.failed += 1
             self.show()
 
