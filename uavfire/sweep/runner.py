@@ -350,7 +350,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             a running one needs a mean trial's time less its age, a waiting one a whole mean
             trial on the slot that frees first."""
             mean = sum(self.took) / len(self.took)
-            running = [job for job in self.running if job in training]
+            running = self.running & training
             free = [max(mean - (now - self.began.get(job, self.started)), 0.0) for job in running]
             free += [0.0] * max(self.slots - len(free), 0)
             heapq.heapify(free)
