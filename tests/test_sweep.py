@@ -508,3 +508,41 @@ def test_the_eta_counts_the_trials_that_run_side_by_side(monkeypatch):
     clock[0] = 9000.0  # older than the mean: the ETA does not go below nothing
     progress.show()
     assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 0s")
+
+
+def test_a_resumed_sweep_is_paced_by_its_earlier_trials_until_one_of_its_own_ends(monkeypatch, tmp_path):
+    pytest.importorskip("ray")
+    from types import SimpleNamespace
+
+    from uavfire.sweep import jobs, runner
+
+    clock = [0.0]
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
+    lines = io.StringIO()
+    names = [f"s1-no_discovery-seed{seed}" for seed in range(3)]
+    progress = runner._progress(3, 2, lines, training=set(names), earlier=[1200.0, 1800.0])
+
+    def trial(job):
+        return SimpleNamespace(config={"job": job})
+
+    def last():
+        return lines.getvalue().splitlines()[-1]
+
+    progress.on_trial_start(0, [], trial(names[0]))
+    progress.on_trial_start(0, [], trial(names[1]))
+    clock[0] = 300.0  # the earlier trials' mean is 25 min: two run 5 min old, one waits
+    progress.show()
+    assert last().endswith("2/5 done (2 before), 2 running, 0 failed, ETA 45m00s")
+    clock[0] = 1000.0  # this run's first trial took 16 min 40 s: it paces from now on
+    progress.on_trial_complete(0, [], trial(names[0]))
+    assert last().endswith("3/5 done (2 before), 1 running, 0 failed, ETA 16m40s")
+
+    # where the earlier durations come from: each finished trial's evaluation JSON
+    done = tmp_path / "seed0.json"
+    done.write_text(json.dumps({"sweep": {"train_wall_s": 1300.5, "eval_wall_s": 299.5}}))
+    assert jobs.trial_seconds({"kind": "train", "eval_json": str(done)}) == 1600.0
+    for text in ("{", json.dumps({"sweep": {"train_wall_s": 1300.5}}), json.dumps({"sweep": None})):
+        done.write_text(text)
+        assert jobs.trial_seconds({"kind": "train", "eval_json": str(done)}) is None
+    assert jobs.trial_seconds({"kind": "train", "eval_json": str(tmp_path / "missing.json")}) is None
+    assert jobs.trial_seconds({"kind": "baselines", "paths": {}}) is None

@@ -112,6 +112,19 @@ def payload_done(payload: Mapping[str, Any]) -> bool:
     return read_complete(Path(payload["eval_json"]), **settings) is not None
 
 
+def trial_seconds(payload: Mapping[str, Any]) -> float | None:
+    """How long a finished training trial took (its training and its evaluation, from the
+    ``sweep`` record of its evaluation JSON), or None when that is not known."""
+    if payload["kind"] != "train":
+        return None
+    try:
+        record = json.loads(Path(payload["eval_json"]).read_text())["sweep"]
+        seconds = float(record["train_wall_s"]) + float(record["eval_wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return seconds if seconds > 0 and seconds != float("inf") else None
+
+
 # ---------------------------------------------------------------- running (in a worker)
 def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Run one job; returns its metrics (numbers) for Ray Tune."""

@@ -29,7 +29,7 @@ from typing import Any, TextIO
 
 from uavfire.errors import UserError
 from uavfire.fileio import atomic_write_text
-from uavfire.sweep.jobs import baselines_payload, payload_done, run_payload, train_payload
+from uavfire.sweep.jobs import baselines_payload, payload_done, run_payload, train_payload, trial_seconds
 from uavfire.sweep.spec import SweepSpec
 from uavfire.training.checkpoints import RunLock
 
@@ -117,7 +117,9 @@ def run_sweep(
             started_ray = connect(address, num_cpus)
             trials_started = True
             _say(stream, f"{len(pending)} job(s) to run, {len(report.skipped)} already done")
-            _run_trials(spec, out, pending, report, started_ray, runner, stream)
+            earlier = [trial_seconds(payloads[name]) for name in report.skipped]
+            earlier = [seconds for seconds in earlier if seconds is not None]
+            _run_trials(spec, out, pending, report, started_ray, runner, stream, earlier)
         else:
             _say(stream, f"all {len(payloads)} job(s) already done; nothing to run")
         failures = [{"job": name, "error": error} for name, error in report.failed.items()]
@@ -242,8 +244,10 @@ def _run_trials(
     started_ray: bool,
     runner: Callable,
     stream: TextIO | None,
+    earlier: list[float] | None = None,
 ) -> None:
-    """Run ``pending`` as Ray Tune trials; shut Ray down after if this sweep started it."""
+    """Run ``pending`` as Ray Tune trials; shut Ray down after if this sweep started it.
+    ``earlier``: the durations of trials finished before (they pace the first ETA)."""
     import ray
     from ray import tune
 
@@ -273,6 +277,7 @@ def _run_trials(
                         len(report.skipped),
                         _callback_stream(stream),
                         training={name for name, payload in pending.items() if payload["kind"] == "train"},
+                        earlier=earlier or (),
                     )
                 ],
             ),
@@ -309,10 +314,18 @@ def _one_line(error: BaseException) -> str:
     return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
 
 
-def _progress(total: int, skipped: int, stream: TextIO | str | None, training: set[str] = frozenset()):
+def _progress(
+    total: int,
+    skipped: int,
+    stream: TextIO | str | None,
+    training: set[str] = frozenset(),
+    earlier: list[float] | tuple[float, ...] = (),
+):
     """The progress callback.  ``training``: the jobs that train; once one has finished,
     the ETA is paced by them alone (a baselines job takes a minute, a trial twenty), as
-    many side by side as have been seen running at once."""
+    many side by side as have been seen running at once.  ``earlier``: how long the
+    trials an earlier run of this sweep finished took; they pace the ETA of a resumed
+    sweep until one of this run's own trials has finished."""
     from ray import tune
 
     class Progress(tune.Callback):
@@ -328,6 +341,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             self.ended: set[str] = set()  # done or failed
             self.began: dict[str, float] = {}  # when each running job started
             self.took: list[float] = []  # how long each finished training trial ran
+            self.earlier = [float(seconds) for seconds in earlier if seconds > 0]
             self.slots = 1  # the most training trials seen running at once
 
         def line(self) -> str:
@@ -335,7 +349,7 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             left = total - self.done - self.failed
             if not left:
                 eta = "0s"
-            elif self.took and training - self.ended:
+            elif (self.took or self.earlier) and training - self.ended:
                 eta = _duration(self.training_left(now))
             else:
                 eta = _duration((now - self.started) / self.done * left) if self.done else "–"
@@ -349,7 +363,8 @@ def _progress(total: int, skipped: int, stream: TextIO | str | None, training: s
             """The training trials left, laid out on as many slots as have run side by side:
             a running one needs a mean trial's time less its age, a waiting one a whole mean
             trial on the slot that frees first."""
-            mean = sum(self.took) / len(self.took)
+            paces = self.took or self.earlier  # this run's own trials, once there are any
+            mean = sum(paces) / len(paces)
             running = self.running & training
             free = [max(mean - (now - self.began.get(job, self.started)), 0.0) for job in running]
             free += [0.0] * max(self.slots - len(free), 0)
