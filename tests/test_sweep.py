@@ -25,7 +25,7 @@ from uavfire.cli import main
 from uavfire.errors import UserError
 from uavfire.sweep import stats
 from uavfire.sweep.jobs import run_payload, train_payload
-from uavfire.sweep.results import SUMMARY_METRICS, markdown_table, summarize
+from uavfire.sweep.results import SUMMARY_METRICS, markdown_table, read_seed_values, summarize
 from uavfire.sweep.runner import SweepLock, run_sweep
 from uavfire.sweep.spec import CONFIGS, Job, load_spec, make_spec, parse_configs, parse_int_list, parse_seeds
 
@@ -253,6 +253,15 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
         assert float(row["cells_viewed_mean_ci_low"]) <= float(row["cells_viewed_mean_iqm"])
         assert float(row["cells_viewed_mean_iqm"]) <= float(row["cells_viewed_mean_ci_high"])
     assert float(summary[0]["success_rate_poi"]) == 0.5
+    dots = read_seed_values(out, ("cells_viewed_mean", "success_rate"))  # the figures' seed dots
+    assert dots == {
+        (6, config): {
+            metric: [float(r[metric]) for r in results if r["config"] == config]
+            for metric in ("cells_viewed_mean", "success_rate")
+        }
+        for config in ("baseline", "no_discovery")
+    }
+    assert read_seed_values(tmp_path, ("success_rate",)) == {}  # no results.csv: no dots
     assert sorted(p.name for p in (out / "baselines" / "s6").iterdir()) == ["orbit.json", "random.json"]
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]

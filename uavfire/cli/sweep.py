@@ -2,7 +2,7 @@
 Ray Tune trials, then write ``results.csv``, ``summary.csv``, ``results.md`` and the figures.
 
     uavfire sweep --spec eval/sweep.yaml --out results/sweep                 # 6 scenarios × 5 seeds
-    uavfire sweep --spec eval/ablation.yaml --out results/ablation           # 6 × 11 configurations
+    uavfire sweep --spec eval/ablation.yaml --out results/sweep              # + the 6 × 10 ablated cells
     uavfire sweep --scenarios 6 --seeds 2 --configs baseline,no_discovery --episodes 200 --out runs/s6
     uavfire sweep --spec eval/sweep.yaml --out results/sweep --address auto  # on a running Ray cluster
 

@@ -154,6 +154,33 @@ def read_summary(out: str | Path) -> list[dict[str, Any]]:
     return parsed
 
 
+def read_seed_values(
+    out: str | Path, metrics: tuple[str, ...]
+) -> dict[tuple[int, str], dict[str, list[float]]]:
+    """(scenario, config) → metric → its value on each seed, from ``DIR/results.csv`` (empty
+    without one; a blank or unreadable value is left out)."""
+    path = Path(out) / "results.csv"
+    if not path.is_file():
+        return {}
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    found: dict[tuple[int, str], dict[str, list[float]]] = {}
+    for row in rows:
+        try:
+            key = (int(row["scenario"]), row["config"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        cell = found.setdefault(key, {metric: [] for metric in metrics})
+        for metric in metrics:
+            try:
+                value = float(row.get(metric) or "nan")
+            except ValueError:
+                continue
+            if math.isfinite(value):
+                cell[metric].append(value)
+    return found
+
+
 def read_baselines(out: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
     """Scenario → baseline name → its evaluation summary (``DIR/baselines/sN/NAME.json``)."""
     found: dict[int, dict[str, dict[str, Any]]] = {}

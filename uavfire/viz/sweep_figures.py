@@ -3,10 +3,13 @@ from ``DIR/summary.csv`` and the baselines' JSON:
 
 - ``fig6_sN.png``: the paper's Figure 6 for scenario N: per configuration, grouped bars of
   fires detected (left axis) and tiles (cells) viewed (right axis), IQM over seeds with
-  the 95 % bootstrap interval as error bars.
+  the 95 % bootstrap interval as error bars, and each seed's value as a dot (from
+  ``DIR/results.csv``): a configuration run on one seed has no interval, and its dot
+  beside the baseline's dots shows whether it differs by more than the seeds do.
 - ``fig6_sheet.png``: the same for every scenario of the sweep, a 2 × 3 sheet.
-- ``success_sN.png``: success IQM per configuration with its interval, and each heuristic
-  baseline's success as a horizontal line; ``success_sheet.png`` the 2 × 3 sheet.
+- ``success_sN.png``: success IQM per configuration with its interval and the seeds as
+  dots, and each heuristic baseline's success as a horizontal line; ``success_sheet.png``
+  the 2 × 3 sheet.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from uavfire.viz.figures import _save
 
 FIRES_COLOUR = "tab:orange"
 CELLS_COLOUR = "tab:blue"
+SEEDS = dict[str, list[float]]
+"""A configuration's per-seed values: metric → one value per seed."""
 BASELINE_STYLES = {"random": (":", "tab:gray"), "lawnmower": ("--", "tab:purple"), "orbit": ("-.", "tab:red")}
 
 
@@ -37,8 +42,31 @@ def _labels(rows: list[dict[str, Any]]) -> list[str]:
     return [row["config"].replace("no_", "−") for row in rows]
 
 
-def draw_fig6(axis, rows: list[dict[str, Any]], scenario: int) -> None:
-    """Grouped bars of fires seen and cells viewed per configuration on ``axis`` (+ a twin)."""
+def _dots(
+    axis,
+    x: np.ndarray,
+    rows: list[dict[str, Any]],
+    seeds: dict[tuple[int, str], SEEDS],
+    metric: str,
+    scale: float = 1.0,
+) -> float:
+    """Each seed's value of ``metric`` as a dot over its configuration's bar at ``x``;
+    returns the highest (0 with none)."""
+    highest = 0.0
+    for position, row in zip(x, rows):
+        values = np.asarray(seeds.get((row["scenario"], row["config"]), {}).get(metric, ()), dtype=np.float64)
+        if values.size:
+            spread = np.linspace(-0.08, 0.08, values.size) if values.size > 1 else np.zeros(1)
+            axis.scatter(position + spread, values * scale, s=9, color="black", zorder=3, linewidths=0)
+            highest = max(highest, float(np.max(values)) * scale)
+    return highest
+
+
+def draw_fig6(
+    axis, rows: list[dict[str, Any]], scenario: int, seeds: dict[tuple[int, str], SEEDS] | None = None
+) -> None:
+    """Grouped bars of fires seen and cells viewed per configuration on ``axis`` (+ a twin),
+    with the seeds of ``seeds`` (:func:`uavfire.sweep.results.read_seed_values`) as dots."""
     if not rows:
         _empty(axis, f"scenario {scenario}")
         return
@@ -51,19 +79,21 @@ def draw_fig6(axis, rows: list[dict[str, Any]], scenario: int) -> None:
         x - width / 2, fires, width, yerr=fires_err, capsize=2, color=FIRES_COLOUR, label="fires detected"
     )
     twin.bar(x + width / 2, cells, width, yerr=cells_err, capsize=2, color=CELLS_COLOUR, label="tiles viewed")
+    fires_dot = _dots(axis, x - width / 2, rows, seeds or {}, "fires_seen_mean")
+    cells_dot = _dots(twin, x + width / 2, rows, seeds or {}, "cells_viewed_mean")
     axis.set_ylabel("fires detected", color=FIRES_COLOUR)
     twin.set_ylabel("tiles viewed", color=CELLS_COLOUR)
-    axis.set_ylim(0, _top(fires, fires_err))  # headroom for the legend
-    twin.set_ylim(0, _top(cells, cells_err))
+    axis.set_ylim(0, _top(fires, fires_err, fires_dot))  # headroom for the legend
+    twin.set_ylim(0, _top(cells, cells_err, cells_dot))
     axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
-    seeds = sorted({row["seeds"] for row in rows})
-    axis.set_title(f"scenario {scenario} (IQM over {'/'.join(map(str, seeds))} seeds, 95 % CI)")
+    counts = sorted({row["seeds"] for row in rows})
+    axis.set_title(f"scenario {scenario} (IQM over {'/'.join(map(str, counts))} seeds, 95 % CI; dots: seeds)")
     handles = axis.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
     axis.legend(handles, ["fires detected", "tiles viewed"], fontsize=7, loc="upper right", ncol=2)
 
 
-def _top(values: np.ndarray, error: np.ndarray) -> float:
-    return 1.25 * max(float(np.max(values + error[1])), 1e-9)
+def _top(values: np.ndarray, error: np.ndarray, dot: float = 0.0) -> float:
+    return 1.25 * max(float(np.max(values + error[1])), dot, 1e-9)
 
 
 def _empty(axis, title: str) -> None:
@@ -73,18 +103,26 @@ def _empty(axis, title: str) -> None:
     axis.text(0.5, 0.5, "no trials", ha="center", va="center", transform=axis.transAxes)
 
 
-def draw_success(axis, rows: list[dict[str, Any]], scenario: int, baselines: dict[str, dict]) -> None:
-    """Success IQM (%) per configuration with its interval; heuristic baselines as lines."""
+def draw_success(
+    axis,
+    rows: list[dict[str, Any]],
+    scenario: int,
+    baselines: dict[str, dict],
+    seeds: dict[tuple[int, str], SEEDS] | None = None,
+) -> None:
+    """Success IQM (%) per configuration with its interval and the seeds as dots; heuristic
+    baselines as lines."""
     if not rows and not baselines:
         _empty(axis, f"scenario {scenario}: success")
         return
-    axis.set_title(f"scenario {scenario}: success (IQM over seeds, 95 % CI)")
+    axis.set_title(f"scenario {scenario}: success (IQM over seeds, 95 % CI; dots: seeds)")
     axis.set_ylim(-2, 105)
     axis.set_ylabel("success (%)")
     if rows:
         x = np.arange(len(rows))
         success, error = _error(rows, "success_rate", 100.0)
         axis.bar(x, success, 0.6, yerr=error, capsize=3, color="tab:green", label="trained")
+        _dots(axis, x, rows, seeds or {}, "success_rate", 100.0)
         axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
     else:
         axis.set_xticks([])
@@ -102,11 +140,12 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from uavfire.sweep.results import read_baselines, read_summary
+    from uavfire.sweep.results import read_baselines, read_seed_values, read_summary
 
     out = Path(out)
     summary = read_summary(out)
     baselines = read_baselines(out)
+    seeds = read_seed_values(out, ("success_rate", "fires_seen_mean", "cells_viewed_mean"))
     folder = out / "figures"
     folder.mkdir(exist_ok=True)
     scenarios = sorted({row["scenario"] for row in summary} | set(baselines))
@@ -116,10 +155,10 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
         rows = by_scenario[scenario]
         if rows:
             figure, axis = plt.subplots(figsize=(max(5.0, 0.55 * len(rows) + 3.0), 4.0))
-            draw_fig6(axis, rows, scenario)
+            draw_fig6(axis, rows, scenario, seeds)
             written.append(_save(figure, folder / f"fig6_s{scenario}.png"))
         figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
-        draw_success(axis, rows, scenario, baselines.get(scenario, {}))
+        draw_success(axis, rows, scenario, baselines.get(scenario, {}), seeds)
         written.append(_save(figure, folder / f"success_s{scenario}.png"))
     if scenarios:
         for name, draw in (("fig6_sheet", "fig6"), ("success_sheet", "success")):
@@ -128,8 +167,8 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
                 scenario = index + 1
                 rows = by_scenario.get(scenario, [])
                 if draw == "fig6":
-                    draw_fig6(axis, rows, scenario)
+                    draw_fig6(axis, rows, scenario, seeds)
                 else:
-                    draw_success(axis, rows, scenario, baselines.get(scenario, {}))
+                    draw_success(axis, rows, scenario, baselines.get(scenario, {}), seeds)
             written.append(_save(figure, folder / f"{name}.png"))
     return written
