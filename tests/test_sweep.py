@@ -519,7 +519,7 @@ def test_the_eta_counts_the_trials_that_run_side_by_side(monkeypatch):
     assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 0s")
 
 
-def test_a_resumed_sweep_is_paced_by_its_earlier_trials_until_one_of_its_own_ends(monkeypatch, tmp_path):
+def test_a_grown_sweep_is_paced_by_the_folders_trials_until_one_of_its_own_ends(monkeypatch, tmp_path):
     pytest.importorskip("ray")
     from types import SimpleNamespace
 
@@ -546,12 +546,19 @@ def test_a_resumed_sweep_is_paced_by_its_earlier_trials_until_one_of_its_own_end
     progress.on_trial_complete(0, [], trial(names[0]))
     assert last().endswith("3/5 done (2 before), 1 running, 0 failed, ETA 16m40s")
 
-    # where the earlier durations come from: each finished trial's evaluation JSON
-    done = tmp_path / "seed0.json"
-    done.write_text(json.dumps({"sweep": {"train_wall_s": 1300.5, "eval_wall_s": 299.5}}))
-    assert jobs.trial_seconds({"kind": "train", "eval_json": str(done)}) == 1600.0
-    for text in ("{", json.dumps({"sweep": {"train_wall_s": 1300.5}}), json.dumps({"sweep": None})):
-        done.write_text(text)
-        assert jobs.trial_seconds({"kind": "train", "eval_json": str(done)}) is None
-    assert jobs.trial_seconds({"kind": "train", "eval_json": str(tmp_path / "missing.json")}) is None
-    assert jobs.trial_seconds({"kind": "baselines", "paths": {}}) is None
+    # where the earlier durations come from: every finished trial's evaluation JSON in the folder
+    for n, (config, seed, record) in enumerate(
+        [
+            ("baseline", 0, {"train_wall_s": 1300.5, "eval_wall_s": 299.5}),
+            ("no_energy", 3, {"train_wall_s": 1000.0, "eval_wall_s": 200.0}),
+            ("baseline", 1, {"train_wall_s": 1300.5}),  # a record without its evaluation time
+        ]
+    ):
+        path = tmp_path / "evals" / f"s{n + 1}" / config / f"seed{seed}.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps({"sweep": record}))
+    (tmp_path / "evals" / "s1" / "baseline" / "seed2.json").write_text("{")  # torn
+    (tmp_path / "evals" / "s2" / "no_energy" / "seed4.json").write_text(json.dumps({"sweep": None}))
+    assert jobs.finished_trial_seconds(tmp_path) == [1600.0, 1200.0]
+    assert jobs.trial_seconds(tmp_path / "missing.json") is None
+    assert jobs.finished_trial_seconds(tmp_path / "nowhere") == []

@@ -112,17 +112,22 @@ def payload_done(payload: Mapping[str, Any]) -> bool:
     return read_complete(Path(payload["eval_json"]), **settings) is not None
 
 
-def trial_seconds(payload: Mapping[str, Any]) -> float | None:
-    """How long a finished training trial took (its training and its evaluation, from the
-    ``sweep`` record of its evaluation JSON), or None when that is not known."""
-    if payload["kind"] != "train":
-        return None
+def trial_seconds(path: Path) -> float | None:
+    """How long the finished training trial whose evaluation JSON is ``path`` took (its
+    training and its evaluation, from the file's ``sweep`` record), or None when unknown."""
     try:
-        record = json.loads(Path(payload["eval_json"]).read_text())["sweep"]
+        record = json.loads(Path(path).read_text())["sweep"]
         seconds = float(record["train_wall_s"]) + float(record["eval_wall_s"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return seconds if seconds > 0 and seconds != float("inf") else None
+    return seconds if 0 < seconds < float("inf") else None
+
+
+def finished_trial_seconds(out: Path) -> list[float]:
+    """:func:`trial_seconds` of every finished trial in the sweep folder ``out``, whichever
+    grid ran it (a grown grid's new cells are paced by the trials before them)."""
+    found = (trial_seconds(path) for path in sorted(Path(out).glob("evals/s*/*/seed*.json")))
+    return [seconds for seconds in found if seconds is not None]
 
 
 # ---------------------------------------------------------------- running (in a worker)

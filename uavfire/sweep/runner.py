@@ -29,7 +29,13 @@ from typing import Any, TextIO
 
 from uavfire.errors import UserError
 from uavfire.fileio import atomic_write_text
-from uavfire.sweep.jobs import baselines_payload, payload_done, run_payload, train_payload, trial_seconds
+from uavfire.sweep.jobs import (
+    baselines_payload,
+    finished_trial_seconds,
+    payload_done,
+    run_payload,
+    train_payload,
+)
 from uavfire.sweep.spec import SweepSpec
 from uavfire.training.checkpoints import RunLock
 
@@ -117,8 +123,7 @@ def run_sweep(
             started_ray = connect(address, num_cpus)
             trials_started = True
             _say(stream, f"{len(pending)} job(s) to run, {len(report.skipped)} already done")
-            earlier = [trial_seconds(payloads[name]) for name in report.skipped]
-            earlier = [seconds for seconds in earlier if seconds is not None]
+            earlier = finished_trial_seconds(out)
             _run_trials(spec, out, pending, report, started_ray, runner, stream, earlier)
         else:
             _say(stream, f"all {len(payloads)} job(s) already done; nothing to run")
@@ -324,8 +329,8 @@ def _progress(
     """The progress callback.  ``training``: the jobs that train; once one has finished,
     the ETA is paced by them alone (a baselines job takes a minute, a trial twenty), as
     many side by side as have been seen running at once.  ``earlier``: how long the
-    trials an earlier run of this sweep finished took; they pace the ETA of a resumed
-    sweep until one of this run's own trials has finished."""
+    trials finished before in this sweep's folder took; they pace the ETA of a resumed or
+    grown sweep until one of this run's own trials has finished."""
     from ray import tune
 
     class Progress(tune.Callback):
