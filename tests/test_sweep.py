@@ -455,96 +455,72 @@ def test_an_address_without_a_cluster_is_a_one_line_error(tmp_path: Path, capsys
         assert not out.exists()
 
 
+class FakeProgress:
+    """The sweep's progress callback on a clock the test sets (``now``, in seconds)."""
+
+    def __init__(self, monkeypatch, total: int, skipped: int, training: set[str], **options) -> None:
+        pytest.importorskip("ray")
+        from uavfire.sweep import runner
+
+        self.now = 0.0
+        monkeypatch.setattr(runner.time, "perf_counter", lambda: self.now)
+        self.lines = io.StringIO()
+        self.callback = runner._progress(total, skipped, self.lines, training=training, **options)
+
+    def event(self, name: str, job: str | None = None) -> str:
+        """Call ``on_trial_<name>`` for ``job`` (or ``show`` with no job); the line it printed."""
+        from types import SimpleNamespace
+
+        if job is None:
+            self.callback.show()
+        else:
+            getattr(self.callback, f"on_trial_{name}")(0, [], SimpleNamespace(config={"job": job}))
+        return self.lines.getvalue().splitlines()[-1]
+
+
 def test_the_eta_is_paced_by_the_trials_that_train(monkeypatch):
-    pytest.importorskip("ray")
-    from types import SimpleNamespace
-
-    from uavfire.sweep import runner
-
-    clock = [0.0]
-    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
-    lines = io.StringIO()
-    training = {"s6-baseline-seed0", "s6-baseline-seed1", "s5-baseline-seed0"}
-    progress = runner._progress(5, 0, lines, training=training)
-
-    def trial(job):
-        return SimpleNamespace(config={"job": job})
-
-    progress.on_trial_complete(0, [], trial("s6-baselines"))  # a minute's job says little
-    clock[0] = 60.0
-    progress.on_trial_complete(0, [], trial("s5-baselines"))
-    assert lines.getvalue().splitlines()[-1].endswith("2/5 done (0 before), 0 running, 0 failed, ETA 1m30s")
-    clock[0] = 1260.0  # the first trial ends after 21 minutes: two trials are left
-    progress.on_trial_complete(0, [], trial("s6-baseline-seed0"))
-    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 0 failed, ETA 42m00s")
-    clock[0] = 1500.0
-    progress.on_trial_error(0, [], trial("s6-baseline-seed1"))  # ends, but does not pace
-    assert lines.getvalue().splitlines()[-1].endswith("3/5 done (0 before), 0 running, 1 failed, ETA 21m00s")
+    eta = FakeProgress(monkeypatch, 5, 0, {"s6-baseline-seed0", "s6-baseline-seed1", "s5-baseline-seed0"})
+    eta.event("complete", "s6-baselines")  # a minute's job says little
+    eta.now = 60.0
+    assert eta.event("complete", "s5-baselines").endswith(
+        "2/5 done (0 before), 0 running, 0 failed, ETA 1m30s"
+    )
+    eta.now = 1260.0  # the first trial ends after 21 minutes: two trials are left
+    line = eta.event("complete", "s6-baseline-seed0")
+    assert line.endswith("3/5 done (0 before), 0 running, 0 failed, ETA 42m00s")
+    eta.now = 1500.0
+    line = eta.event("error", "s6-baseline-seed1")  # ends, but does not pace
+    assert line.endswith("3/5 done (0 before), 0 running, 1 failed, ETA 21m00s")
 
 
 def test_the_eta_counts_the_trials_that_run_side_by_side(monkeypatch):
-    pytest.importorskip("ray")
-    from types import SimpleNamespace
-
-    from uavfire.sweep import runner
-
-    clock = [0.0]
-    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
-    lines = io.StringIO()
     jobs = [f"s1-baseline-seed{seed}" for seed in range(4)]
-    progress = runner._progress(4, 0, lines, training=set(jobs))
-
-    def trial(job):
-        return SimpleNamespace(config={"job": job})
-
-    def last():
-        return lines.getvalue().splitlines()[-1]
-
-    progress.on_trial_start(0, [], trial(jobs[0]))
-    progress.on_trial_start(0, [], trial(jobs[1]))
-    assert last().endswith("0/4 done (0 before), 2 running, 0 failed, ETA –")
-    clock[0] = 1800.0  # the first ends after 30 min; the second is as old: two more, side by side
-    progress.on_trial_complete(0, [], trial(jobs[0]))
-    assert last().endswith("1/4 done (0 before), 1 running, 0 failed, ETA 30m00s")
-    progress.on_trial_start(0, [], trial(jobs[2]))
-    clock[0] = 1900.0  # 31 min 40 s: the mean; the third has run 100 s, the fourth waits
-    progress.on_trial_complete(0, [], trial(jobs[1]))
-    assert last().endswith("2/4 done (0 before), 1 running, 0 failed, ETA 30m50s")
-    progress.on_trial_start(0, [], trial(jobs[3]))
-    clock[0] = 2500.0  # between events the ETA falls as the running trials age
-    progress.show()
-    assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 20m50s")
-    clock[0] = 9000.0  # older than the mean: the ETA does not go below nothing
-    progress.show()
-    assert last().endswith("2/4 done (0 before), 2 running, 0 failed, ETA 0s")
+    eta = FakeProgress(monkeypatch, 4, 0, set(jobs))
+    eta.event("start", jobs[0])
+    assert eta.event("start", jobs[1]).endswith("0/4 done (0 before), 2 running, 0 failed, ETA –")
+    eta.now = 1800.0  # the first ends after 30 min; the second is as old: two more, side by side
+    assert eta.event("complete", jobs[0]).endswith("1/4 done (0 before), 1 running, 0 failed, ETA 30m00s")
+    eta.event("start", jobs[2])
+    eta.now = 1900.0  # 31 min 40 s: the mean; the third has run 100 s, the fourth waits
+    assert eta.event("complete", jobs[1]).endswith("2/4 done (0 before), 1 running, 0 failed, ETA 30m50s")
+    eta.event("start", jobs[3])
+    eta.now = 2500.0  # between events the ETA falls as the running trials age
+    assert eta.event("show").endswith("2/4 done (0 before), 2 running, 0 failed, ETA 20m50s")
+    eta.now = 9000.0  # older than the mean: the ETA does not go below nothing
+    assert eta.event("show").endswith("2/4 done (0 before), 2 running, 0 failed, ETA 0s")
 
 
 def test_a_grown_sweep_is_paced_by_the_folders_trials_until_one_of_its_own_ends(monkeypatch, tmp_path):
-    pytest.importorskip("ray")
-    from types import SimpleNamespace
+    from uavfire.sweep import jobs
 
-    from uavfire.sweep import jobs, runner
-
-    clock = [0.0]
-    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock[0])
-    lines = io.StringIO()
     names = [f"s1-no_discovery-seed{seed}" for seed in range(3)]
-    progress = runner._progress(3, 2, lines, training=set(names), earlier=[1200.0, 1800.0])
-
-    def trial(job):
-        return SimpleNamespace(config={"job": job})
-
-    def last():
-        return lines.getvalue().splitlines()[-1]
-
-    progress.on_trial_start(0, [], trial(names[0]))
-    progress.on_trial_start(0, [], trial(names[1]))
-    clock[0] = 300.0  # the earlier trials' mean is 25 min: two run 5 min old, one waits
-    progress.show()
-    assert last().endswith("2/5 done (2 before), 2 running, 0 failed, ETA 45m00s")
-    clock[0] = 1000.0  # this run's first trial took 16 min 40 s: it paces from now on
-    progress.on_trial_complete(0, [], trial(names[0]))
-    assert last().endswith("3/5 done (2 before), 1 running, 0 failed, ETA 16m40s")
+    eta = FakeProgress(monkeypatch, 3, 2, set(names), earlier=[1200.0, 1800.0])
+    eta.event("start", names[0])
+    eta.event("start", names[1])
+    eta.now = 300.0  # the earlier trials' mean is 25 min: two run 5 min old, one waits
+    assert eta.event("show").endswith("2/5 done (2 before), 2 running, 0 failed, ETA 45m00s")
+    eta.now = 1000.0  # this run's first trial took 16 min 40 s: it paces from now on
+    assert eta.event("complete", names[0]).endswith("3/5 done (2 before), 1 running, 0 failed, ETA 16m40s")
 
     # where the earlier durations come from: every finished trial's evaluation JSON in the folder
     for n, (config, seed, record) in enumerate(
