@@ -249,7 +249,7 @@ def _run_trials(
     started_ray: bool,
     runner: Callable,
     stream: TextIO | None,
-    earlier: list[float] | None = None,
+    earlier: list[float] | tuple[float, ...] = (),
 ) -> None:
     """Run ``pending`` as Ray Tune trials; shut Ray down after if this sweep started it.
     ``earlier``: the durations of trials finished before (they pace the first ETA)."""
@@ -282,7 +282,7 @@ def _run_trials(
                         len(report.skipped),
                         _callback_stream(stream),
                         training={name for name, payload in pending.items() if payload["kind"] == "train"},
-                        earlier=earlier or (),
+                        earlier=earlier,
                     )
                 ],
             ),
@@ -346,7 +346,7 @@ def _progress(
             self.ended: set[str] = set()  # done or failed
             self.began: dict[str, float] = {}  # when each running job started
             self.took: list[float] = []  # how long each finished training trial ran
-            self.earlier = [float(seconds) for seconds in earlier if seconds > 0]
+            self.earlier = list(earlier)  # finished_trial_seconds: each > 0
             self.slots = 1  # the most training trials seen running at once
 
         def line(self) -> str:
