@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Choose a finished sweep trial's model again over more validation episodes, in a copy of its
+# run folder (the trial's own files are not touched), and evaluate the new choice on the
+# sweep's test episodes (500 from seed 1000) when it differs from the sweep's.
+#
+#   bash eval/reselect.sh SWEEP_DIR SCENARIO CONFIG SEED EPISODES OUT_DIR
+#   bash eval/reselect.sh results/sweep 4 baseline 4 100 /tmp/reselect
+#
+# Prints one line: scenario, config, seed, the sweep's episode and test success, the new
+# episode and its test success.  Writes OUT_DIR/sSCENARIO/CONFIG/seedSEED/ (the copy, with
+# its validation.csv) and, when evaluated, its eval.json.
+set -euo pipefail
+if [ $# -ne 6 ]; then
+  echo "usage: bash eval/reselect.sh SWEEP_DIR SCENARIO CONFIG SEED EPISODES OUT_DIR" >&2
+  exit 2
+fi
+sweep=$1 scenario=$2 config=$3 seed=$4 episodes=$5 out=$6
+uavfire=${UAVFIRE:-uavfire}
+test_episodes=${TEST_EPISODES:-500}  # the sweep's; fewer only for a smoke check
+run="$sweep/runs/s$scenario/$config/seed$seed"
+record="$sweep/evals/s$scenario/$config/seed$seed.json"
+for path in "$run/config.yaml" "$run/models" "$record"; do
+  [ -e "$path" ] || { echo "reselect: $path is missing (is this a finished trial of a sweep?)" >&2; exit 2; }
+done
+copy="$out/s$scenario/$config/seed$seed"
+mkdir -p "$copy/models"
+cp "$run/config.yaml" "$copy/"
+cp "$run"/models/ep-*.zip "$copy/models/"
+$uavfire select "$copy" --episodes "$episodes" >&2
+old=$(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['sweep']['selected_episode'], r['success_rate'])" "$record")
+new=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['episode'])" "$copy/models/best.json")
+if [ "$new" = "${old%% *}" ]; then
+  new_success=${old##* }  # the same model: the sweep's evaluation is its test result
+else
+  $uavfire eval --scenario "$scenario" --checkpoint "$copy/models/best.zip" --episodes "$test_episodes" --seed 1000 \
+    --json "$copy/eval.json" >&2
+  new_success=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['success_rate'])" "$copy/eval.json")
+fi
+echo "s$scenario $config seed$seed sweep: ep${old%% *} ${old##* } reselected over $episodes: ep$new $new_success"
