@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Choose a finished sweep trial's model again over more validation episodes, in a copy of its
 # run folder (the trial's own files are not touched), and evaluate the new choice on the
-# sweep's test episodes (500 from seed 1000) when it differs from the sweep's.
+# sweep's test episodes (in results/sweep, 500 from seed 1000) when it differs from the sweep's.
 #
 #   bash eval/reselect.sh SWEEP_DIR SCENARIO CONFIG SEED EPISODES OUT_DIR
 #   bash eval/reselect.sh results/sweep 4 baseline 4 100 /tmp/reselect
@@ -16,7 +16,6 @@ if [ $# -ne 6 ]; then
 fi
 sweep=$1 scenario=$2 config=$3 seed=$4 episodes=$5 out=$6
 uavfire=${UAVFIRE:-uavfire}
-test_episodes=${TEST_EPISODES:-500}  # the sweep's; fewer only for a smoke check
 run="$sweep/runs/s$scenario/$config/seed$seed"
 record="$sweep/evals/s$scenario/$config/seed$seed.json"
 for path in "$run/config.yaml" "$run/models" "$record"; do
@@ -27,13 +26,14 @@ mkdir -p "$copy/models"
 cp "$run/config.yaml" "$copy/"
 cp "$run"/models/ep-*.zip "$copy/models/"
 $uavfire select "$copy" --episodes "$episodes" >&2
-old=$(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['sweep']['selected_episode'], r['success_rate'])" "$record")
+# the sweep's choice, its test success and its test episodes
+read -r old_episode old_success test_episodes test_seed < <(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['sweep']['selected_episode'], r['success_rate'], r['episodes'], r['seed'])" "$record")
 new=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['episode'])" "$copy/models/best.json")
-if [ "$new" = "${old%% *}" ]; then
-  new_success=${old##* }  # the same model: the sweep's evaluation is its test result
+if [ "$new" = "$old_episode" ]; then
+  new_success=$old_success  # the same model: the sweep's evaluation is its test result
 else
-  $uavfire eval --scenario "$scenario" --checkpoint "$copy/models/best.zip" --episodes "$test_episodes" --seed 1000 \
+  $uavfire eval --scenario "$scenario" --checkpoint "$copy/models/best.zip" --episodes "$test_episodes" --seed "$test_seed" \
     --json "$copy/eval.json" >&2
   new_success=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['success_rate'])" "$copy/eval.json")
 fi
-echo "s$scenario $config seed$seed sweep: ep${old%% *} ${old##* } reselected over $episodes: ep$new $new_success"
+echo "s$scenario $config seed$seed sweep: ep$old_episode $old_success reselected over $episodes: ep$new $new_success"

@@ -283,6 +283,26 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     assert main(["sweep", "--spec", str(spec_path), "--out", str(out), "--eval-episodes", "3"]) == 2
     assert "holds a sweep with other settings (eval_episodes)" in capsys.readouterr().err
 
+    # eval/reselect.sh chooses a trial's model again in a copy, and leaves the trial as it was
+    trial = out / "runs" / "s6" / "baseline" / "seed0"
+    kept = {p: p.read_bytes() for p in trial.rglob("*") if p.is_file()}
+    again = tmp_path / "again"
+    script = Path(__file__).resolve().parents[1] / "eval" / "reselect.sh"
+    done = subprocess.run(
+        ["bash", str(script), str(out), "6", "baseline", "0", "3", str(again)],
+        env={**os.environ, "UAVFIRE": f"{sys.executable} -m uavfire.cli"},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    success = json.loads((out / "evals" / "s6" / "baseline" / "seed0.json").read_text())["success_rate"]
+    # one kept model (episode 2 of 2): the same choice, so the sweep's evaluation stands
+    assert done.stdout == f"s6 baseline seed0 sweep: ep2 {success} reselected over 3: ep2 {success}\n"
+    validated = read_csv(again / "s6" / "baseline" / "seed0" / "validation.csv")
+    assert [(r["model"], r["episodes"]) for r in validated] == [("ep-00002.zip", "3")]
+    assert {p: p.read_bytes() for p in trial.rglob("*") if p.is_file()} == kept
+    assert not (again / "s6" / "baseline" / "seed0" / "eval.json").exists()
+
 
 class FailOn:
     """A trial runner that fails every attempt of one job (and notes each attempt)."""
