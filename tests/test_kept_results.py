@@ -51,3 +51,28 @@ def test_every_kept_trial_is_whole_and_keeps_its_training_record():
 def test_the_readme_shows_the_kept_table_as_written():
     table = (KEPT / "results.md").read_text()
     assert table in (REPO / "README.md").read_text()
+
+
+def test_each_kept_reselection_is_its_validation_tables_best_and_evaluated_where_it_changed():
+    from uavfire.training.selection import rank_key, read_rows
+
+    settings = json.loads((KEPT / "sweep.json").read_text())
+    copies = sorted((KEPT / "reselect").glob("s*/*/seed*"))
+    assert copies, "results/sweep/reselect holds no reselected trial"
+    for copy in copies:
+        scenario, config, seed = copy.relative_to(KEPT / "reselect").parts
+        rows = read_rows(copy)
+        assert len(rows) == 10 and {row["episodes"] for row in rows} == {100}, copy
+        chosen = json.loads((copy / "models" / "best.json").read_text())
+        assert chosen["model"] == max(rows, key=rank_key)["model"], copy
+        swept = json.loads((KEPT / "evals" / scenario / config / f"{seed}.json").read_text())
+        changed = chosen["episode"] != swept["sweep"]["selected_episode"]
+        assert (copy / "eval.json").is_file() == changed, copy
+        if changed:
+            evaluation = read_complete(
+                copy / "eval.json",
+                scenario=int(scenario[1:]),
+                episodes=settings["eval_episodes"],
+                seed=settings["eval_seed"],
+            )
+            assert evaluation is not None, f"{copy}/eval.json is not the sweep's test evaluation"
