@@ -21,10 +21,15 @@ record="$sweep/evals/s$scenario/$config/seed$seed.json"
 for path in "$run/config.yaml" "$run/models" "$record"; do
   [ -e "$path" ] || { echo "reselect: $path is missing (is this a finished trial of a sweep?)" >&2; exit 2; }
 done
+models=("$run"/models/ep-*.zip)
+if [ ! -e "${models[0]}" ]; then
+  echo "reselect: no model files (models/ep-N.zip) in $run; they are not kept in git, so rerun the trial on this checkout" >&2
+  exit 2
+fi
 copy="$out/s$scenario/$config/seed$seed"
 mkdir -p "$copy/models"
 cp "$run/config.yaml" "$copy/"
-cp "$run"/models/ep-*.zip "$copy/models/"
+cp "${models[@]}" "$copy/models/"
 $uavfire select "$copy" --episodes "$episodes" >&2
 # the sweep's choice, its test success and its test episodes
 read -r old_episode old_success test_episodes test_seed < <(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(r['sweep']['selected_episode'], r['success_rate'], r['episodes'], r['seed'])" "$record")

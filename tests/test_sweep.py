@@ -204,6 +204,25 @@ def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path: Path):
     assert metrics["success_rate"] == summary["success_rate"]
 
 
+def test_reselect_without_model_files_is_a_one_line_error(tmp_path: Path):
+    # a trial from another checkout keeps its records but not its model files (.gitignore)
+    run = tmp_path / "runs" / "s6" / "baseline" / "seed0"
+    (run / "models").mkdir(parents=True)
+    (run / "config.yaml").write_text("scenario: 6\n")
+    (run / "models" / "best.json").write_text("{}")
+    (tmp_path / "evals" / "s6" / "baseline").mkdir(parents=True)
+    (tmp_path / "evals" / "s6" / "baseline" / "seed0.json").write_text("{}")
+    script = Path(__file__).resolve().parents[1] / "eval" / "reselect.sh"
+    done = subprocess.run(
+        ["bash", str(script), str(tmp_path), "6", "baseline", "0", "3", str(tmp_path / "again")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.count("\n") == 1 and "no model files (models/ep-N.zip)" in done.stderr
+    assert not (tmp_path / "again").exists()
+
+
 # ------------------------------------------------------------------ tiny sweeps on a local Ray
 @pytest.fixture(scope="module")
 def local_ray():
