@@ -462,6 +462,15 @@ def test_a_ray_client_server_that_dies_as_it_starts_is_tried_again(monkeypatch, 
     err = capsys.readouterr().err
     assert "failed to start a Ray Client server; connecting again (2/3)" in err and "(3/3)" in err
     calls.clear()
+    zombie = ConnectionAbortedError(  # as CI saw it once: the new server exited as the proxy looked
+        "Initialization failure from server: Traceback (most recent call last): ... raise "
+        "ZombieProcess(self.pid, self._name, self._ppid) psutil.ZombieProcess: PID still exists "
+        "but it's a zombie (pid=25211)"
+    )
+    outcomes = [zombie, None]
+    assert runner.connect(address, None) is True and len(calls) == 2
+    assert "connecting again (2/3)" in capsys.readouterr().err
+    calls.clear()
     outcomes = [died, died, died, None]
     with pytest.raises(
         UserError, match=r"^cannot connect to the Ray cluster at 'ray://127.0.0.1:10001': Starting"

@@ -49,8 +49,14 @@ CLIENT_ATTEMPTS = 3
 each, which at times dies as it starts ("Starting Ray client server failed"); a new
 connection gets a new one."""
 CLIENT_RETRY_S = 2.0
-CLIENT_SERVER_FAILED = ("Starting Ray client server failed", "Proxy failed to Connect to backend")
-"""How Ray Client says that the server process it started for this connection died."""
+CLIENT_SERVER_FAILED = (
+    "Starting Ray client server failed",
+    "Proxy failed to Connect to backend",
+    "psutil.ZombieProcess",
+)
+"""How Ray Client says that the server process it started for this connection died. The last
+is Ray 2.61's proxy looking at the new server's command line just after it exited: its
+traceback comes back as "Initialization failure from server"."""
 
 
 class SweepLock(RunLock):
