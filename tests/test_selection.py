@@ -147,3 +147,65 @@ def test_a_failed_choice_keeps_the_run(tmp_path: Path, monkeypatch, capsys):
     assert "choosing the best model failed (RuntimeError: disk trouble)" in (out / "train.log").read_text()
     assert not (out / "models" / "best.zip").exists()
     assert "checkpoints/ep-00002/model.zip" in capsys.readouterr().err
+
+
+def _train(tmp: Path, name: str, learning_starts: int) -> Path:
+    (tmp / "c.yaml").write_text(yaml.safe_dump(TINY))
+    argv = ["train", "--scenario", "6", "--max-steps", "12", "--learning-starts", str(learning_starts)]
+    out = tmp / name
+    assert (
+        main([*argv, "--no-video", "--episodes", "5", "--config", str(tmp / "c.yaml"), "--out", str(out)])
+        == 0
+    )
+    return out
+
+
+def test_models_saved_before_the_first_gradient_step_are_not_candidates(tmp_path: Path):
+    from uavfire.training.model_files import gradient_updates
+
+    run = _train(tmp_path, "late", learning_starts=60)  # 24 rows an episode: no update by episode 2
+    updates = {p.name: gradient_updates(p) for p in sorted((run / "models").glob("ep-*.zip"))}
+    assert updates["ep-00002.zip"] == 0 and updates["ep-00004.zip"] > 0 and updates["ep-00005.zip"] > 0
+    assert [r["model"] for r in read(run / "validation.csv")] == ["ep-00004.zip", "ep-00005.zip"]
+    record = json.loads((run / "models" / "best.json").read_text())
+    assert record["model"] in ("ep-00004.zip", "ep-00005.zip")
+    assert record["trained"] is True and record["untrained_left_out"] == ["ep-00002.zip"]
+    assert "2 models compared; 1 untrained left out)" in (run / "train.log").read_text()
+
+
+def test_a_run_that_never_trained_chooses_among_all_and_says_so(tmp_path: Path):
+    from uavfire.training.model_files import gradient_updates
+
+    run = _train(tmp_path, "never", learning_starts=10_000)
+    assert {gradient_updates(p) for p in (run / "models").glob("ep-*.zip")} == {0}
+    assert [r["model"] for r in read(run / "validation.csv")] == [
+        "ep-00002.zip",
+        "ep-00004.zip",
+        "ep-00005.zip",
+    ]
+    record = json.loads((run / "models" / "best.json").read_text())
+    assert record["trained"] is False and record["untrained_left_out"] == []
+    assert "the run never trained: its initialised network" in (run / "train.log").read_text()
+
+
+def test_a_model_file_that_does_not_say_counts_as_trained(tmp_path: Path):
+    import zipfile
+
+    from uavfire.training.model_files import gradient_updates
+
+    models = []
+    for n, data in (
+        (1, '{"_n_updates": 0}'),
+        (2, '{"_n_updates": 7}'),
+        (3, "not json"),
+        (4, '{"_n_updates": true}'),
+    ):
+        path = tmp_path / f"ep-{n:05d}.zip"
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.writestr("data", data)
+        models.append((n, path))
+    (tmp_path / "plain.zip").write_bytes(b"not a zip")
+    assert [gradient_updates(p) for _, p in models] == [0, 7, None, None]
+    assert gradient_updates(tmp_path / "plain.zip") is None
+    assert selection.trained_models(models) == (models[1:], ["ep-00001.zip"])
+    assert selection.trained_models(models[:1]) == (models[:1], [])  # none trained: all are candidates

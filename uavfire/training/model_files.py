@@ -5,7 +5,8 @@ schedules are cloudpickled (``":serialized:"``); ``BaseAlgorithm.load`` unpickle
 crafted file runs whatever it carries.  uavfire's model files are SB3 zips with one more entry,
 ``uavfire.json`` (the run's ``TrainConfig`` as plain data).  Loading builds a fresh model from
 that config and reads only the tensors, through ``set_parameters`` (``torch.load`` with
-``weights_only=True``); ``data`` is never parsed.
+``weights_only=True``); ``data`` is never unpickled (:func:`gradient_updates` reads one plain
+integer from it as JSON, where the pickled entries stay strings).
 
 A zip without ``uavfire.json`` (saved by an older uavfire, or by SB3 itself) loads from its
 run's ``config.yaml`` when it sits in a run folder, and otherwise only with
@@ -107,6 +108,18 @@ def _read_metadata(path: Path) -> dict | None:
     if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("config"), dict):
         raise ValueError(f"model {str(path)!r}: {METADATA} is not a uavfire model description")
     return data
+
+
+def gradient_updates(path: Path) -> int | None:
+    """How many gradient steps the model at ``path`` had taken when it was saved (SB3's
+    ``_n_updates``), or None when the file does not say; 0 is the initialised network."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    updates = data.get("_n_updates") if isinstance(data, dict) else None
+    return updates if isinstance(updates, int) and not isinstance(updates, bool) and updates >= 0 else None
 
 
 def read_observation_spec(path: Path) -> Any:

@@ -13,6 +13,16 @@ copies the best to ``RUN/models/best.zip``.  Numbers reported for a run come fro
 The best model is the highest in :data:`RANKING` order: success rate, then the share of
 episodes with no avoidable crash, fires seen, cells viewed, and last the later episode.
 
+Only trained models are candidates.  TD3 takes no gradient step before ``learning_starts``
+transitions, which on short-episode scenarios is a few hundred episodes: the models kept
+before it are the initialised network, flying inside what is not learned (APE2's search
+candidates, the controller, the geofence).  That network often survives, so by success alone
+it won the choice of some runs and delivered a "trained" policy that had learned nothing.
+A model whose file records no gradient step (:func:`uavfire.training.model_files.gradient_updates`)
+is therefore neither measured nor chosen; a run that never trained chooses among all its
+models, and its ``best.json`` says so (``"trained": false``).  What the initialised network
+does is measured on its own, as the ``untrained`` baseline.
+
 Files (each written atomically, so a run killed mid-way loses nothing already measured)::
 
     validation.csv     one row per evaluated model (COLUMNS); a rerun keeps the rows whose
@@ -50,7 +60,10 @@ METRICS = (
 COLUMNS = ("episode", "model", "sha256", "episodes", "seed", *METRICS)
 RANKING = ("success_rate", "no_avoidable_crash_rate", "fires_seen_mean", "cells_viewed_mean", "episode")
 """Columns compared in turn, highest wins."""
-RULE = "highest success rate, then no-avoidable-crash rate, fires seen, cells viewed, later episode"
+RULE = (
+    "among trained models (at least one gradient step), highest success rate, then "
+    "no-avoidable-crash rate, fires seen, cells viewed, later episode"
+)
 
 
 def kept_models(run_dir: Path, every: int) -> list[tuple[int, Path]]:
@@ -64,6 +77,18 @@ def kept_models(run_dir: Path, every: int) -> list[tuple[int, Path]]:
             continue
     found.sort()
     return [(n, p) for i, (n, p) in enumerate(found) if n % every == 0 or i == len(found) - 1]
+
+
+def trained_models(models: list[tuple[int, Path]]) -> tuple[list[tuple[int, Path]], list[str]]:
+    """The candidates among ``models`` ((episode, path) pairs) and the names of the untrained
+    ones left out: a model saved before its first gradient step is not a candidate (a file
+    that does not say counts as trained), unless no model was trained, when all are."""
+    from uavfire.training.model_files import gradient_updates
+
+    untrained = [(n, p) for n, p in models if gradient_updates(p) == 0]
+    if len(untrained) == len(models):
+        return models, []
+    return [m for m in models if m not in untrained], [p.name for _, p in untrained]
 
 
 def rank_key(row: dict[str, Any]) -> tuple[float, ...]:
@@ -151,6 +176,7 @@ def select_best(
 
     from uavfire.errors import UserError
     from uavfire.evaluation import checkpoint_policy, evaluate
+    from uavfire.training.model_files import gradient_updates
 
     run_dir = Path(run_dir)
     episodes = config.validation_episodes if episodes is None else episodes
@@ -162,6 +188,9 @@ def select_best(
     models = kept_models(run_dir, every)
     if not models:
         raise UserError(f"no kept models (models/ep-N.zip) in {run_dir} to choose from")
+    candidates, untrained = trained_models(models)
+    trained = candidates != models or any(gradient_updates(path) != 0 for _, path in models)
+    models = candidates
     done = {row["model"]: row for row in read_rows(run_dir)}
     rows: list[dict[str, Any]] = []
     todo = []
@@ -201,16 +230,27 @@ def select_best(
     if not todo:
         _write_rows(run_dir, rows)  # drop rows of models no longer kept or measured otherwise
     best = max(rows, key=rank_key)
-    _publish(run_dir, best, episodes=episodes, seed=seed, every=every)
+    _publish(run_dir, best, episodes=episodes, seed=seed, every=every, untrained=untrained, trained=trained)
     if log is not None:
+        left_out = f"; {len(untrained)} untrained left out" if untrained else ""
+        never = "; the run never trained: its initialised network" if not trained else ""
         log(
             f"best model: models/{best['model']} (validation success {float(best['success_rate']):.0%} "
-            f"over {episodes} episodes from seed {seed}, {len(rows)} models compared)"
+            f"over {episodes} episodes from seed {seed}, {len(rows)} models compared{left_out}{never})"
         )
     return best
 
 
-def _publish(run_dir: Path, best: dict[str, Any], *, episodes: int, seed: int, every: int) -> None:
+def _publish(
+    run_dir: Path,
+    best: dict[str, Any],
+    *,
+    episodes: int,
+    seed: int,
+    every: int,
+    untrained: list[str],
+    trained: bool,
+) -> None:
     models = run_dir / "models"
     source = models / best["model"]
     temporary = models / f".{BEST_MODEL}.tmp"
@@ -224,6 +264,8 @@ def _publish(run_dir: Path, best: dict[str, Any], *, episodes: int, seed: int, e
         "validation_seed": seed,
         "validation_every": every,
         "rule": RULE,
+        "trained": trained,
+        "untrained_left_out": untrained,
     }
     atomic_write_text(models / BEST_RECORD, json.dumps(record, indent=2) + "\n")
 
