@@ -14,7 +14,7 @@ train: {}
 
 eval_episodes: 500
 eval_seed: 1000
-baselines: [random, lawnmower, orbit]
+baselines: [random, lawnmower, orbit, untrained]
 
 cpus_per_trial: 1
 max_failures: 1

@@ -188,6 +188,27 @@ def test_a_run_that_never_trained_chooses_among_all_and_says_so(tmp_path: Path):
     assert "the run never trained: its initialised network" in (run / "train.log").read_text()
 
 
+def test_the_untrained_baseline_is_the_network_a_run_starts_from(tmp_path: Path):
+    from uavfire.evaluation import checkpoint_policy, evaluate, untrained_policy
+
+    run = _train(tmp_path, "never", learning_starts=10_000)  # its models are all the initialised one
+    config = load_yaml(run / "config.yaml", complete=True)
+    summaries = []
+    for factory, overrides in (
+        checkpoint_policy(run / "models" / "ep-00005.zip", 6, max_steps=12),
+        untrained_policy(config, max_steps=12),
+    ):
+        summary, rows = evaluate(
+            6, factory, episodes=3, seed=5, overrides=overrides, progress=False, label="x"
+        )
+        summaries.append(rows)
+    assert summaries[0] == summaries[1]  # the same actions, episode by episode
+    trained = _train(tmp_path, "trained", learning_starts=30)
+    factory, overrides = checkpoint_policy(trained / "models" / "ep-00005.zip", 6, max_steps=12)
+    summary, rows = evaluate(6, factory, episodes=3, seed=5, overrides=overrides, progress=False, label="x")
+    assert rows != summaries[1]  # a trained network flies otherwise: the check can fail
+
+
 def test_a_model_file_that_does_not_say_counts_as_trained(tmp_path: Path):
     import zipfile
 

@@ -52,7 +52,7 @@ def tiny_spec(tmp_path: Path, **extra) -> Path:
         "train": TINY_TRAIN,
         "eval_episodes": 2,
         "eval_seed": 100,
-        "baselines": ["orbit", "random"],
+        "baselines": ["orbit", "random", "untrained"],
         **extra,
     }
     path = tmp_path / "tiny_sweep.yaml"
@@ -281,10 +281,22 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
         for config in ("baseline", "no_discovery")
     }
     assert read_seed_values(tmp_path, ("success_rate",)) == {}  # no results.csv: no dots
-    assert sorted(p.name for p in (out / "baselines" / "s6").iterdir()) == ["orbit.json", "random.json"]
+    assert sorted(p.name for p in (out / "baselines" / "s6").iterdir()) == [
+        "orbit.json",
+        "random.json",
+        "untrained.json",
+    ]
+    untrained = json.loads((out / "baselines" / "s6" / "untrained.json").read_text())
+    assert untrained["policy"] == "untrained (seed 0)" and untrained["episodes"] == 2
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]
     table = (out / "results.md").read_text()
+    assert "| untrained network: success, fires, cells |\n" + "| --- " * 10 + "|\n" in table
+    outcome = (
+        f"{100 * untrained['success_rate']:.1f} %, {untrained['fires_seen']['mean']:.1f}, "
+        f"{untrained['cells_viewed']['mean']:.0f} |\n"
+    )
+    assert table.count(outcome) == 2  # the last column of both cells
     assert "| 6 | no_discovery | 2 |" in table and "\nPer trial:\n" in table
     assert table.count("\n| 6 | ") == 2 + 4  # the two cells, then the four trials
     for row in results:

@@ -14,6 +14,10 @@ import numpy as np
 from uavfire.observation import decode
 
 BASELINES = ("random", "lawnmower", "orbit")
+UNTRAINED = "untrained"
+"""A sweep's control for learning: the recipe's initialised network (seed 0), never trained,
+acting as a trained model does (APE2's candidates scored by its critic, the controller, the
+geofence); ``uavfire.evaluation.untrained_policy``.  Not a heuristic: it needs a recipe."""
 
 
 class RandomPolicy:

@@ -79,6 +79,31 @@ def checkpoint_policy(
     return factory, overrides
 
 
+def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Callable, dict[str, Any]]:
+    """:func:`checkpoint_policy` of the network ``config`` (a ``TrainConfig``) starts from,
+    before any gradient step: what is not learned (APE2's search and heuristic candidates,
+    the controller, the geofence) flying with a critic that has learned nothing.  Returns
+    the policy factory and the env overrides of the env it trains in."""
+    from uavfire.agents.policy import team_policy
+    from uavfire.training.model_files import build_model, make_vec_env
+
+    model = build_model(config, make_vec_env(config.replace(num_envs=1)), buffer_size=1)
+    overrides = {k: v for k, v in config.env_kwargs().items() if k != "max_steps"}
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
+    team = team_policy(
+        model,
+        config.scenario,
+        num_drones=config.num_drones,
+        env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+    )
+
+    def factory(env, seed: int) -> Callable:
+        return team
+
+    return factory, overrides
+
+
 def evaluate(
     scenario: int,
     policy: str | Callable,

@@ -1,7 +1,8 @@
 """What one sweep trial does, in any process (a Ray worker or this one): train, resuming
 from the run folder's checkpoint when there is one, then evaluate the run's chosen model
 (``models/best.zip``, ``uavfire.training.selection``) as ``uavfire eval`` does; or evaluate
-a scenario's heuristic baselines.  Results are written atomically and a
+a scenario's baselines (heuristics, and the untrained network of the scenario's recipe).
+Results are written atomically and a
 finished result is never rewritten.
 
 A job is described by a *payload*, a plain mapping built on the driver
@@ -18,7 +19,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from uavfire.evaluation import CRASH_CAUSES, STATISTICS, checkpoint_policy, evaluate, write_json
+from uavfire.baselines import UNTRAINED
+from uavfire.evaluation import (
+    CRASH_CAUSES,
+    STATISTICS,
+    checkpoint_policy,
+    evaluate,
+    untrained_policy,
+    write_json,
+)
 from uavfire.sweep.spec import Job, SweepSpec
 
 SUMMARY_KEYS = ("scenario", "policy", "episodes", "seed", "success_rate", "no_avoidable_crash_rate")
@@ -95,6 +104,7 @@ def baselines_payload(spec: SweepSpec, job: Job, out: Path) -> dict[str, Any]:
         "paths": {name: str(baseline_path(out, job.scenario, name).resolve()) for name in spec.baselines},
         "env_overrides": {**config.env_overrides, "max_steps": config.max_steps},
         "num_drones": config.num_drones,
+        "train": config.to_dict(),  # the untrained baseline's recipe (seed 0)
         "eval_episodes": spec.eval_episodes,
         "eval_seed": spec.eval_seed,
     }
@@ -215,6 +225,8 @@ def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str
 
 
 def _run_baselines(payload: Mapping[str, Any]) -> dict[str, Any]:
+    from uavfire.training.config import from_mapping
+
     scenario = int(payload["scenario"])
     settings = {"scenario": scenario, "episodes": payload["eval_episodes"], "seed": payload["eval_seed"]}
     metrics: dict[str, Any] = {}
@@ -222,14 +234,20 @@ def _run_baselines(payload: Mapping[str, Any]) -> dict[str, Any]:
         path = Path(payload["paths"][name])
         summary = read_complete(path, **settings)
         if summary is None:
+            policy, overrides, label = name, dict(payload["env_overrides"]), None
+            if name == UNTRAINED:
+                config = from_mapping(dict(payload["train"]))
+                policy, overrides = untrained_policy(config, max_steps=config.max_steps)
+                label = f"{UNTRAINED} (seed {config.seed})"
             summary, _ = evaluate(
                 scenario,
-                name,
+                policy,
                 episodes=int(payload["eval_episodes"]),
                 seed=int(payload["eval_seed"]),
                 num_drones=int(payload["num_drones"]),
-                overrides=dict(payload["env_overrides"]),
+                overrides=overrides,
                 progress=False,
+                label=label,
             )
             write_json(path, summary)
         metrics[f"{name}_success_rate"] = summary["success_rate"]

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from uavfire.baselines import UNTRAINED
 from uavfire.fileio import atomic_write_text
 from uavfire.sweep import stats
 from uavfire.sweep.jobs import flatten, read_complete
@@ -209,28 +210,30 @@ def _interval(row: dict[str, Any], metric: str, scale: float, digits: int, unit:
 
 def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str, dict[str, Any]]]) -> str:
     """The README's results table: per scenario and configuration the IQM over seeds with
-    its 95 % CI in brackets, the probability of improvement over ``baseline``, and the best
-    heuristic baseline (by success, then cells viewed)."""
+    its 95 % CI in brackets, the probability of improvement over ``baseline``, the best
+    heuristic baseline (by success, then cells viewed) and, where the sweep measured it, the
+    untrained network (``uavfire.baselines.UNTRAINED``)."""
+    untrained = any(UNTRAINED in found for found in baselines.values())
     lines = [
         "| scenario | configuration | seeds | success, IQM [95 % CI] | success without random crash "
-        "| fires seen | cells viewed | P(beats baseline), success | best heuristic: success, fires, cells |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| fires seen | cells viewed | P(beats baseline), success | best heuristic: success, fires, cells |"
+        + (" untrained network: success, fires, cells |" if untrained else ""),
+        "| --- " * (10 if untrained else 9) + "|",
     ]
     for row in summary:
-        heuristics = baselines.get(row["scenario"], {})
+        found = baselines.get(row["scenario"], {})
+        heuristics = {name: value for name, value in found.items() if name != UNTRAINED}
         best = "–"
         if heuristics:
             name, top = max(
                 heuristics.items(),
                 key=lambda item: (item[1]["success_rate"], item[1]["cells_viewed"]["mean"] or 0.0),
             )
-            best = (
-                f"{name}: {100 * top['success_rate']:.1f} %, {top['fires_seen']['mean']:.1f}, "
-                f"{top['cells_viewed']['mean']:.0f}"
-            )
+            best = f"{name}: {_outcome(top)}"
         poi = row["success_rate_poi"]
+        columns = "| {} " * (10 if untrained else 9) + "|"
         lines.append(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |".format(
+            columns.format(
                 row["scenario"],
                 row["config"],
                 row["seeds"],
@@ -240,9 +243,18 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
                 _interval(row, "cells_viewed_mean", 1, 0),
                 "–" if math.isnan(poi) else f"{poi:.2f}",
                 best,
+                *([_outcome(found[UNTRAINED]) if UNTRAINED in found else "–"] if untrained else []),
             )
         )
     return "\n".join(lines) + "\n"
+
+
+def _outcome(summary: dict[str, Any]) -> str:
+    """An evaluation summary as the table's "success, fires, cells"."""
+    return (
+        f"{100 * summary['success_rate']:.1f} %, {summary['fires_seen']['mean']:.1f}, "
+        f"{summary['cells_viewed']['mean']:.0f}"
+    )
 
 
 def trials_table(rows: list[dict[str, Any]]) -> str:

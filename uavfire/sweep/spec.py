@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from uavfire.baselines import BASELINES
+from uavfire.baselines import BASELINES, UNTRAINED
 from uavfire.reward import COMPONENTS
 
 BASELINE_CONFIG = "baseline"
@@ -126,7 +126,8 @@ class SweepSpec:
     eval_seed: int = 1000
     """Evaluation episode k is reset with seed ``eval_seed + k`` (as ``uavfire eval --seed``)."""
     baselines: tuple[str, ...] = BASELINES
-    """Heuristic policies evaluated once per scenario (``uavfire.baselines``); () for none."""
+    """Policies evaluated once per scenario: heuristics (``uavfire.baselines``) and
+    ``untrained``, the scenario's recipe at seed 0 before any gradient step; () for none."""
     cpus_per_trial: float = 1.0
     max_failures: int = 1
     """Retries of a failed trial before it is reported as failed."""
@@ -151,9 +152,9 @@ class SweepSpec:
         if self.eval_episodes < 1 or self.max_failures < 0 or self.eval_seed < 0:
             raise ValueError("eval_episodes must be >= 1, max_failures and eval_seed >= 0")
         baselines = (self.baselines,) if isinstance(self.baselines, str) else tuple(self.baselines)
-        unknown = sorted(set(baselines) - set(BASELINES))
+        unknown = sorted(set(baselines) - {*BASELINES, UNTRAINED})
         if unknown:
-            raise ValueError(f"unknown baseline(s) {unknown}; valid: {list(BASELINES)}")
+            raise ValueError(f"unknown baseline(s) {unknown}; valid: {[*BASELINES, UNTRAINED]}")
         object.__setattr__(self, "baselines", baselines)
         if isinstance(self.cpus_per_trial, bool) or not isinstance(self.cpus_per_trial, (int, float)):
             raise ValueError(f"cpus_per_trial must be a number, got {self.cpus_per_trial!r}")

@@ -8,8 +8,8 @@ from ``DIR/summary.csv`` and the baselines' JSON:
   beside the baseline's dots shows whether it differs by more than the seeds do.
 - ``fig6_sheet.png``: the same for every scenario of the sweep, a 2 × 3 sheet.
 - ``success_sN.png``: success IQM per configuration with its interval and the seeds as
-  dots, and each heuristic baseline's success as a horizontal line; ``success_sheet.png``
-  the 2 × 3 sheet.
+  dots, and each baseline's success (the heuristics, the untrained network) as a
+  horizontal line; ``success_sheet.png`` the 2 × 3 sheet.
 """
 
 from __future__ import annotations
@@ -25,7 +25,12 @@ FIRES_COLOUR = "tab:orange"
 CELLS_COLOUR = "tab:blue"
 SEEDS = dict[str, list[float]]
 """A configuration's per-seed values: metric → one value per seed."""
-BASELINE_STYLES = {"random": (":", "tab:gray"), "lawnmower": ("--", "tab:purple"), "orbit": ("-.", "tab:red")}
+BASELINE_STYLES = {
+    "random": (":", "tab:gray"),
+    "lawnmower": ("--", "tab:purple"),
+    "orbit": ("-.", "tab:red"),
+    "untrained": ((0, (1, 1)), "tab:blue"),  # the recipe before any gradient step
+}
 
 
 def _error(rows: list[dict[str, Any]], metric: str, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
