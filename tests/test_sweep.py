@@ -115,6 +115,7 @@ def test_summary_rows_match_a_hand_case():
                     "fires_seen_mean": 8.0,
                     "cells_viewed_mean": 100.0 + seed,
                     "success_rate_without_random_crash": success,
+                    "distance_to_fire_mean": {"baseline": 2.0, "no_discovery": 1.0 + seed}[config],
                 }
             )
     summary = summarize(rows)
@@ -127,11 +128,15 @@ def test_summary_rows_match_a_hand_case():
     assert ablated["success_rate_poi"] == pytest.approx(7.5 / 9)
     assert baseline["success_rate_poi"] == 0.5
     assert baseline["fires_seen_mean_ci_low"] == baseline["fires_seen_mean_ci_high"] == 8.0
+    # closer is better: 1.0 beats the baseline's three 2.0, 2.0 ties them, 3.0 loses (1.5 of 3)
+    assert ablated["distance_to_fire_mean_poi"] == pytest.approx(1.5 / 3)
+    assert ablated["distance_to_fire_mean_iqm"] == pytest.approx(2.0)
     for row in summary:
         for metric in SUMMARY_METRICS:
             assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
     table = markdown_table(summary, {})
     assert "| 3 | no_discovery | 3 | 76.7 % [" in table and table.count("\n") == 4
+    assert "| 101 [100, 102] | 2.00 [2.00, 2.00] | 0.50 | – |\n" in table  # the baseline's row
 
 
 # ------------------------------------------------------------------ the spec
@@ -291,10 +296,11 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]
     table = (out / "results.md").read_text()
-    assert "| untrained network: success, fires, cells |\n" + "| --- " * 10 + "|\n" in table
+    assert "| untrained network: success, fires, cells, m |\n" + "| --- " * 11 + "|\n" in table
+    distance = untrained["distance_to_fire"]["mean"]
     outcome = (
         f"{100 * untrained['success_rate']:.1f} %, {untrained['fires_seen']['mean']:.1f}, "
-        f"{untrained['cells_viewed']['mean']:.0f} |\n"
+        f"{untrained['cells_viewed']['mean']:.0f}, {'–' if distance is None else f'{distance:.2f}'} |\n"
     )
     assert table.count(outcome) == 2  # the last column of both cells
     assert "| 6 | no_discovery | 2 |" in table and "\nPer trial:\n" in table

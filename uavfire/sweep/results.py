@@ -28,10 +28,15 @@ SUMMARY_METRICS = (
     "fires_seen_mean",
     "cells_viewed_mean",
     "success_rate_without_random_crash",
+    "distance_to_fire_mean",
 )
 """Per (scenario, config): ``<metric>_iqm``, ``_ci_low``, ``_ci_high`` and ``_poi`` (the
-probability that a seed of this configuration beats a seed of ``baseline``).  The last is
-success among the episodes that no random crash (scenario 5) ended."""
+probability that a seed of this configuration beats a seed of ``baseline``).  The fourth is
+success among the episodes that no random crash (scenario 5) ended; the last the mean
+distance from the fire surface, which the reward's proximity and optimal-distance terms pull
+to d* = 1 m: where the untrained network already succeeds, it is what training changes."""
+LOWER_IS_BETTER = frozenset({"distance_to_fire_mean"})
+"""Metrics whose ``_poi`` is the probability of a lower value than the baseline's."""
 
 
 def _settings(out: Path) -> dict[str, Any]:
@@ -89,6 +94,8 @@ def summarize(rows: list[dict[str, Any]], *, seed: int = stats.SEED) -> list[dic
                 centre = low = high = float("nan")
             entry[f"{metric}_iqm"], entry[f"{metric}_ci_low"], entry[f"{metric}_ci_high"] = centre, low, high
             reference = [float(r[metric]) for r in baseline or () if _finite(r.get(metric))]
+            if metric in LOWER_IS_BETTER:
+                values, reference = [-v for v in values], [-v for v in reference]
             poi = (
                 stats.probability_of_improvement(values, reference) if values and reference else float("nan")
             )
@@ -214,11 +221,13 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
     heuristic baseline (by success, then cells viewed) and, where the sweep measured it, the
     untrained network (``uavfire.baselines.UNTRAINED``)."""
     untrained = any(UNTRAINED in found for found in baselines.values())
+    width = 11 if untrained else 10
     lines = [
         "| scenario | configuration | seeds | success, IQM [95 % CI] | success without random crash "
-        "| fires seen | cells viewed | P(beats baseline), success | best heuristic: success, fires, cells |"
-        + (" untrained network: success, fires, cells |" if untrained else ""),
-        "| --- " * (10 if untrained else 9) + "|",
+        "| fires seen | cells viewed | distance to fire (m) | P(beats baseline), success "
+        "| best heuristic: success, fires, cells, m |"
+        + (" untrained network: success, fires, cells, m |" if untrained else ""),
+        "| --- " * width + "|",
     ]
     for row in summary:
         found = baselines.get(row["scenario"], {})
@@ -231,7 +240,7 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
             )
             best = f"{name}: {_outcome(top)}"
         poi = row["success_rate_poi"]
-        columns = "| {} " * (10 if untrained else 9) + "|"
+        columns = "| {} " * width + "|"
         lines.append(
             columns.format(
                 row["scenario"],
@@ -241,6 +250,7 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
                 _interval(row, "success_rate_without_random_crash", 100, 1, " %"),
                 _interval(row, "fires_seen_mean", 1, 1),
                 _interval(row, "cells_viewed_mean", 1, 0),
+                _interval(row, "distance_to_fire_mean", 1, 2),
                 "–" if math.isnan(poi) else f"{poi:.2f}",
                 best,
                 *([_outcome(found[UNTRAINED]) if UNTRAINED in found else "–"] if untrained else []),
@@ -250,10 +260,12 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
 
 
 def _outcome(summary: dict[str, Any]) -> str:
-    """An evaluation summary as the table's "success, fires, cells"."""
+    """An evaluation summary as the table's "success, fires, cells, m" (m: the mean distance
+    to the fire surface; – when no fire was ever seen)."""
+    distance = summary["distance_to_fire"]["mean"]
     return (
         f"{100 * summary['success_rate']:.1f} %, {summary['fires_seen']['mean']:.1f}, "
-        f"{summary['cells_viewed']['mean']:.0f}"
+        f"{summary['cells_viewed']['mean']:.0f}, " + ("–" if distance is None else f"{distance:.2f}")
     )
 
 
