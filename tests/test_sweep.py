@@ -316,6 +316,13 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     assert main(["sweep", "--spec", str(spec_path), "--out", str(out)]) == 0
     assert "all 5 job(s) already done; nothing to run" in capsys.readouterr().err
     assert {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in finished} == finished
+    # uavfire figures sweep rebuilds the tables from the evaluations (an older folder's
+    # summary.csv, here one cut to three columns, gets this uavfire's columns back)
+    tables = {name: (out / name).read_text() for name in ("results.csv", "summary.csv", "results.md")}
+    (out / "summary.csv").write_text("scenario,config,seeds\n6,baseline,2\n")
+    (out / "results.md").unlink()
+    assert main(["figures", "sweep", str(out)]) == 0
+    assert {name: (out / name).read_text() for name in tables} == tables
     # the grid may grow, but its settings may not change
     assert main(["sweep", "--spec", str(spec_path), "--out", str(out), "--eval-episodes", "3"]) == 2
     assert "holds a sweep with other settings (eval_episodes)" in capsys.readouterr().err

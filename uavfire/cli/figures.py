@@ -1,7 +1,8 @@
 """``uavfire figures``: ``run DIR`` redraws a training run's figures
-(``uavfire.viz.figures``); ``sweep DIR`` a sweep's (``uavfire.viz.sweep_figures``) and its
-``results.md``; ``scenarios`` (when ``uavfire.viz.scenario_figures`` exists)
-draws the scenario overview."""
+(``uavfire.viz.figures``); ``sweep DIR`` rebuilds a sweep's tables from its evaluation
+files (``results.csv``, ``summary.csv``, ``results.md``: a folder an older uavfire wrote
+gets this one's columns) and redraws its figures (``uavfire.viz.sweep_figures``);
+``scenarios`` (when ``uavfire.viz.scenario_figures`` exists) draws the scenario overview."""
 
 from __future__ import annotations
 
@@ -24,8 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run_parser = subcommands.add_parser("run", help="the paper's Figures 2-5 of a training run folder")
     run_parser.add_argument("run_dir", type=Path, metavar="DIR", help="run folder (holds metrics.csv)")
     run_parser.set_defaults(_figures=_run_figures)
-    sweep_parser = subcommands.add_parser("sweep", help="a sweep's Figure 6, success plots and results.md")
-    sweep_parser.add_argument("sweep_dir", type=Path, metavar="DIR", help="sweep folder (holds summary.csv)")
+    sweep_parser = subcommands.add_parser(
+        "sweep", help="a sweep's tables (results.csv, summary.csv, results.md), Figure 6 and success plots"
+    )
+    sweep_parser.add_argument("sweep_dir", type=Path, metavar="DIR", help="sweep folder (holds sweep.json)")
     sweep_parser.set_defaults(_figures=_sweep_figures)
     scenarios = _scenario_module()
     if scenarios is not None:
@@ -45,12 +48,12 @@ def _run_figures(args: argparse.Namespace) -> int:
 
 
 def _sweep_figures(args: argparse.Namespace) -> int:
-    from uavfire.sweep.results import write_markdown
+    from uavfire.sweep.results import write_tables
     from uavfire.viz.sweep_figures import make_sweep_figures
 
     if not args.sweep_dir.is_dir():
         raise FileNotFoundError(f"sweep folder not found: {args.sweep_dir}")
-    for path in [*make_sweep_figures(args.sweep_dir), write_markdown(args.sweep_dir)]:
+    for path in [*write_tables(args.sweep_dir), *make_sweep_figures(args.sweep_dir)]:
         print(path)
     return 0
 
