@@ -294,7 +294,14 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     untrained = json.loads((out / "baselines" / "s6" / "untrained.json").read_text())
     assert untrained["policy"] == "untrained (seed 0)" and untrained["episodes"] == 2
     figures = sorted(p.name for p in (out / "figures").iterdir())
-    assert figures == ["fig6_s6.png", "fig6_sheet.png", "success_s6.png", "success_sheet.png"]
+    assert figures == [
+        "distance_s6.png",
+        "distance_sheet.png",
+        "fig6_s6.png",
+        "fig6_sheet.png",
+        "success_s6.png",
+        "success_sheet.png",
+    ]
     table = (out / "results.md").read_text()
     assert "| untrained network: success, fires, cells, m |\n" + "| --- " * 11 + "|\n" in table
     distance = untrained["distance_to_fire"]["mean"]

@@ -10,10 +10,13 @@ from ``DIR/summary.csv`` and the baselines' JSON:
 - ``success_sN.png``: success IQM per configuration with its interval and the seeds as
   dots, and each baseline's success (the heuristics, the untrained network) as a
   horizontal line; ``success_sheet.png`` the 2 × 3 sheet.
+- ``distance_sN.png``: the same for the mean distance from the fire surface, with the
+  reward's optimal distance d* shaded; ``distance_sheet.png`` the 2 × 3 sheet.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +111,38 @@ def _empty(axis, title: str) -> None:
     axis.text(0.5, 0.5, "no trials", ha="center", va="center", transform=axis.transAxes)
 
 
+def _draw_metric(
+    axis,
+    rows: list[dict[str, Any]],
+    baselines: dict[str, dict],
+    seeds: dict[tuple[int, str], SEEDS] | None,
+    *,
+    metric: str,
+    baseline_value: Callable[[dict], float | None],
+    scale: float,
+    unit: str,
+    digits: int,
+    colour: str,
+) -> None:
+    """Bars of ``metric``'s IQM per configuration with its interval and the seeds as dots;
+    each baseline's value (``baseline_value`` of its summary) as a horizontal line."""
+    if rows:
+        x = np.arange(len(rows))
+        centre, error = _error(rows, metric, scale)
+        axis.bar(x, centre, 0.6, yerr=error, capsize=3, color=colour, label="trained")
+        _dots(axis, x, rows, seeds or {}, metric, scale)
+        axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
+    else:
+        axis.set_xticks([])
+    for name, summary in sorted(baselines.items()):
+        value = baseline_value(summary)
+        if value is None:
+            continue
+        style, line_colour = BASELINE_STYLES.get(name, ("-", "black"))
+        label = f"{name} {scale * value:.{digits}f}{unit}"
+        axis.axhline(scale * value, color=line_colour, ls=style, lw=1.5, label=label)
+
+
 def draw_success(
     axis,
     rows: list[dict[str, Any]],
@@ -115,26 +150,63 @@ def draw_success(
     baselines: dict[str, dict],
     seeds: dict[tuple[int, str], SEEDS] | None = None,
 ) -> None:
-    """Success IQM (%) per configuration with its interval and the seeds as dots; heuristic
+    """Success IQM (%) per configuration with its interval and the seeds as dots; the
     baselines as lines."""
     if not rows and not baselines:
         _empty(axis, f"scenario {scenario}: success")
         return
-    axis.set_title(f"scenario {scenario}: success (IQM over seeds, 95 % CI; dots: seeds)")
+    axis.set_title(f"scenario {scenario}: success\n(IQM over seeds, 95 % CI; dots: seeds)", fontsize=10)
     axis.set_ylim(-2, 105)
     axis.set_ylabel("success (%)")
-    if rows:
-        x = np.arange(len(rows))
-        success, error = _error(rows, "success_rate", 100.0)
-        axis.bar(x, success, 0.6, yerr=error, capsize=3, color="tab:green", label="trained")
-        _dots(axis, x, rows, seeds or {}, "success_rate", 100.0)
-        axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
-    else:
-        axis.set_xticks([])
-    for name, summary in sorted(baselines.items()):
-        rate = 100.0 * float(summary["success_rate"])
-        style, colour = BASELINE_STYLES.get(name, ("-", "black"))
-        axis.axhline(rate, color=colour, ls=style, lw=1.5, label=f"{name} {rate:.1f} %")
+    _draw_metric(
+        axis,
+        rows,
+        baselines,
+        seeds,
+        metric="success_rate",
+        baseline_value=lambda summary: float(summary["success_rate"]),
+        scale=100.0,
+        unit=" %",
+        digits=1,
+        colour="tab:green",
+    )
+    axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+
+
+def draw_distance(
+    axis,
+    rows: list[dict[str, Any]],
+    scenario: int,
+    baselines: dict[str, dict],
+    seeds: dict[tuple[int, str], SEEDS] | None = None,
+) -> None:
+    """Mean distance from the fire surface (m) per configuration with its interval and the
+    seeds as dots, the baselines as lines, and d* (the reward's optimal distance) as a grey
+    band's edge: where the untrained network already succeeds, this is what training moves."""
+    from uavfire.reward import RewardConfig
+
+    if not rows and not baselines:
+        _empty(axis, f"scenario {scenario}: distance to fire")
+        return
+    axis.set_title(
+        f"scenario {scenario}: distance to the fire surface\n(IQM over seeds, 95 % CI)", fontsize=10
+    )
+    axis.set_ylabel("mean distance to fire (m)")
+    _draw_metric(
+        axis,
+        rows,
+        baselines,
+        seeds,
+        metric="distance_to_fire_mean",
+        baseline_value=lambda summary: summary["distance_to_fire"]["mean"],
+        scale=1.0,
+        unit=" m",
+        digits=2,
+        colour="tab:olive",
+    )
+    optimal = RewardConfig().optimal_distance
+    axis.axhspan(0.0, optimal, color="0.9", zorder=0, label=f"d* = {optimal:g} m")
+    axis.set_ylim(0.0, max(axis.get_ylim()[1], 2.0 * optimal))
     axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 
 
@@ -150,7 +222,9 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
     out = Path(out)
     summary = read_summary(out)
     baselines = read_baselines(out)
-    seeds = read_seed_values(out, ("success_rate", "fires_seen_mean", "cells_viewed_mean"))
+    seeds = read_seed_values(
+        out, ("success_rate", "fires_seen_mean", "cells_viewed_mean", "distance_to_fire_mean")
+    )
     folder = out / "figures"
     folder.mkdir(exist_ok=True)
     scenarios = sorted({row["scenario"] for row in summary} | set(baselines))
@@ -162,18 +236,19 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
             figure, axis = plt.subplots(figsize=(max(5.0, 0.55 * len(rows) + 3.0), 4.0))
             draw_fig6(axis, rows, scenario, seeds)
             written.append(_save(figure, folder / f"fig6_s{scenario}.png"))
-        figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
-        draw_success(axis, rows, scenario, baselines.get(scenario, {}), seeds)
-        written.append(_save(figure, folder / f"success_s{scenario}.png"))
+        for name, draw in (("success", draw_success), ("distance", draw_distance)):
+            figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
+            draw(axis, rows, scenario, baselines.get(scenario, {}), seeds)
+            written.append(_save(figure, folder / f"{name}_s{scenario}.png"))
     if scenarios:
-        for name, draw in (("fig6_sheet", "fig6"), ("success_sheet", "success")):
+        for name, draw in (("fig6", None), ("success", draw_success), ("distance", draw_distance)):
             figure, axes = plt.subplots(2, 3, figsize=(18, 9))
             for index, axis in enumerate(axes.ravel()):
                 scenario = index + 1
                 rows = by_scenario.get(scenario, [])
-                if draw == "fig6":
+                if draw is None:
                     draw_fig6(axis, rows, scenario, seeds)
                 else:
-                    draw_success(axis, rows, scenario, baselines.get(scenario, {}), seeds)
-            written.append(_save(figure, folder / f"{name}.png"))
+                    draw(axis, rows, scenario, baselines.get(scenario, {}), seeds)
+            written.append(_save(figure, folder / f"{name}_sheet.png"))
     return written
