@@ -48,6 +48,23 @@ def test_every_kept_trial_is_whole_and_keeps_its_training_record():
         assert len((run / "metrics.csv").read_text().splitlines()) == summary["sweep"]["train_episodes"] + 1
 
 
+def test_every_kept_trial_delivers_a_model_saved_after_its_first_gradient_step():
+    """The model choice takes no untrained model: the chosen ep-N.zip was saved after
+    episodes 0..N-1, and one of those logged a critic loss (a gradient step)."""
+    import csv
+    import math
+
+    for path in _evaluations():
+        run = KEPT / "runs" / path.parent.parent.name / path.parent.name / path.stem
+        chosen = json.loads(path.read_text())["sweep"]["selected_episode"]
+        with open(run / "metrics.csv", newline="") as handle:
+            losses = [row["critic_loss"] for row in csv.DictReader(handle)]
+        first = next(
+            i for i, loss in enumerate(losses) if loss not in ("", "nan") and math.isfinite(float(loss))
+        )
+        assert first < chosen, f"{run}: episode {chosen}'s model was saved before the first update ({first})"
+
+
 def test_the_readme_shows_the_kept_table_as_written():
     table = (KEPT / "results.md").read_text()
     assert table in (REPO / "README.md").read_text()
