@@ -17,6 +17,7 @@ from ``DIR/summary.csv`` and the baselines' JSON:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -111,102 +112,85 @@ def _empty(axis, title: str) -> None:
     axis.text(0.5, 0.5, "no trials", ha="center", va="center", transform=axis.transAxes)
 
 
-def _draw_metric(
+@dataclass(frozen=True)
+class MetricPlot:
+    """What :func:`draw_metric` draws: a ``summary.csv`` metric per configuration, and each
+    baseline's value of it (``baseline_value`` of its evaluation summary; None: not drawn)."""
+
+    metric: str
+    title: str
+    ylabel: str
+    baseline_value: Callable[[dict], float | None]
+    scale: float = 1.0
+    unit: str = ""
+    digits: int = 2
+    colour: str = "tab:green"
+    ylim: tuple[float, float] | None = None
+    shade_optimal: bool = False
+    """Shade 0..d* (the reward's optimal distance to the fire surface)."""
+
+
+SUCCESS = MetricPlot(
+    metric="success_rate",
+    title="success\n(IQM over seeds, 95 % CI; dots: seeds)",
+    ylabel="success (%)",
+    baseline_value=lambda summary: float(summary["success_rate"]),
+    scale=100.0,
+    unit=" %",
+    digits=1,
+    ylim=(-2.0, 105.0),
+)
+DISTANCE = MetricPlot(
+    metric="distance_to_fire_mean",
+    title="distance to the fire surface\n(IQM over seeds, 95 % CI)",
+    ylabel="mean distance to fire (m)",
+    baseline_value=lambda summary: summary["distance_to_fire"]["mean"],
+    unit=" m",
+    colour="tab:olive",
+    shade_optimal=True,
+)
+"""Where the untrained network already succeeds, the distance is what training moves."""
+
+
+def draw_metric(
     axis,
     rows: list[dict[str, Any]],
+    scenario: int,
     baselines: dict[str, dict],
-    seeds: dict[tuple[int, str], SEEDS] | None,
+    seeds: dict[tuple[int, str], SEEDS] | None = None,
     *,
-    metric: str,
-    baseline_value: Callable[[dict], float | None],
-    scale: float,
-    unit: str,
-    digits: int,
-    colour: str,
+    plot: MetricPlot = SUCCESS,
 ) -> None:
-    """Bars of ``metric``'s IQM per configuration with its interval and the seeds as dots;
-    each baseline's value (``baseline_value`` of its summary) as a horizontal line."""
+    """``plot``'s metric: its IQM per configuration with its interval as bars, the seeds as
+    dots, and each baseline (the heuristics, the untrained network) as a horizontal line."""
+    if not rows and not baselines:
+        _empty(axis, f"scenario {scenario}: {plot.title.splitlines()[0]}")
+        return
+    axis.set_title(f"scenario {scenario}: {plot.title}", fontsize=10)
+    axis.set_ylabel(plot.ylabel)
     if rows:
         x = np.arange(len(rows))
-        centre, error = _error(rows, metric, scale)
-        axis.bar(x, centre, 0.6, yerr=error, capsize=3, color=colour, label="trained")
-        _dots(axis, x, rows, seeds or {}, metric, scale)
+        centre, error = _error(rows, plot.metric, plot.scale)
+        axis.bar(x, centre, 0.6, yerr=error, capsize=3, color=plot.colour, label="trained")
+        _dots(axis, x, rows, seeds or {}, plot.metric, plot.scale)
         axis.set_xticks(x, _labels(rows), rotation=45, ha="right", fontsize=8)
     else:
         axis.set_xticks([])
     for name, summary in sorted(baselines.items()):
-        value = baseline_value(summary)
+        value = plot.baseline_value(summary)
         if value is None:
             continue
-        style, line_colour = BASELINE_STYLES.get(name, ("-", "black"))
-        label = f"{name} {scale * value:.{digits}f}{unit}"
-        axis.axhline(scale * value, color=line_colour, ls=style, lw=1.5, label=label)
+        style, colour = BASELINE_STYLES.get(name, ("-", "black"))
+        label = f"{name} {plot.scale * value:.{plot.digits}f}{plot.unit}"
+        axis.axhline(plot.scale * value, color=colour, ls=style, lw=1.5, label=label)
+    if plot.shade_optimal:
+        from uavfire.reward import RewardConfig
 
-
-def draw_success(
-    axis,
-    rows: list[dict[str, Any]],
-    scenario: int,
-    baselines: dict[str, dict],
-    seeds: dict[tuple[int, str], SEEDS] | None = None,
-) -> None:
-    """Success IQM (%) per configuration with its interval and the seeds as dots; the
-    baselines as lines."""
-    if not rows and not baselines:
-        _empty(axis, f"scenario {scenario}: success")
-        return
-    axis.set_title(f"scenario {scenario}: success\n(IQM over seeds, 95 % CI; dots: seeds)", fontsize=10)
-    axis.set_ylim(-2, 105)
-    axis.set_ylabel("success (%)")
-    _draw_metric(
-        axis,
-        rows,
-        baselines,
-        seeds,
-        metric="success_rate",
-        baseline_value=lambda summary: float(summary["success_rate"]),
-        scale=100.0,
-        unit=" %",
-        digits=1,
-        colour="tab:green",
-    )
-    axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-
-
-def draw_distance(
-    axis,
-    rows: list[dict[str, Any]],
-    scenario: int,
-    baselines: dict[str, dict],
-    seeds: dict[tuple[int, str], SEEDS] | None = None,
-) -> None:
-    """Mean distance from the fire surface (m) per configuration with its interval and the
-    seeds as dots, the baselines as lines, and d* (the reward's optimal distance) as a grey
-    band's edge: where the untrained network already succeeds, this is what training moves."""
-    from uavfire.reward import RewardConfig
-
-    if not rows and not baselines:
-        _empty(axis, f"scenario {scenario}: distance to fire")
-        return
-    axis.set_title(
-        f"scenario {scenario}: distance to the fire surface\n(IQM over seeds, 95 % CI)", fontsize=10
-    )
-    axis.set_ylabel("mean distance to fire (m)")
-    _draw_metric(
-        axis,
-        rows,
-        baselines,
-        seeds,
-        metric="distance_to_fire_mean",
-        baseline_value=lambda summary: summary["distance_to_fire"]["mean"],
-        scale=1.0,
-        unit=" m",
-        digits=2,
-        colour="tab:olive",
-    )
-    optimal = RewardConfig().optimal_distance
-    axis.axhspan(0.0, optimal, color="0.9", zorder=0, label=f"d* = {optimal:g} m")
-    axis.set_ylim(0.0, max(axis.get_ylim()[1], 2.0 * optimal))
+        optimal = RewardConfig().optimal_distance
+        axis.axhspan(0.0, optimal, color="0.9", zorder=0, label=f"d* = {optimal:g} m")
+        axis.set_ylim(0.0, max(axis.get_ylim()[1], 2.0 * optimal))
+    if plot.ylim is not None:
+        axis.set_ylim(*plot.ylim)
     axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 
 
@@ -236,19 +220,19 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
             figure, axis = plt.subplots(figsize=(max(5.0, 0.55 * len(rows) + 3.0), 4.0))
             draw_fig6(axis, rows, scenario, seeds)
             written.append(_save(figure, folder / f"fig6_s{scenario}.png"))
-        for name, draw in (("success", draw_success), ("distance", draw_distance)):
+        for name, plot in (("success", SUCCESS), ("distance", DISTANCE)):
             figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
-            draw(axis, rows, scenario, baselines.get(scenario, {}), seeds)
+            draw_metric(axis, rows, scenario, baselines.get(scenario, {}), seeds, plot=plot)
             written.append(_save(figure, folder / f"{name}_s{scenario}.png"))
     if scenarios:
-        for name, draw in (("fig6", None), ("success", draw_success), ("distance", draw_distance)):
+        for name, plot in (("fig6", None), ("success", SUCCESS), ("distance", DISTANCE)):
             figure, axes = plt.subplots(2, 3, figsize=(18, 9))
             for index, axis in enumerate(axes.ravel()):
                 scenario = index + 1
                 rows = by_scenario.get(scenario, [])
-                if draw is None:
+                if plot is None:
                     draw_fig6(axis, rows, scenario, seeds)
                 else:
-                    draw(axis, rows, scenario, baselines.get(scenario, {}), seeds)
+                    draw_metric(axis, rows, scenario, baselines.get(scenario, {}), seeds, plot=plot)
             written.append(_save(figure, folder / f"{name}_sheet.png"))
     return written
