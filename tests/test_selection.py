@@ -228,5 +228,5 @@ def test_a_model_file_that_does_not_say_counts_as_trained(tmp_path: Path):
     (tmp_path / "plain.zip").write_bytes(b"not a zip")
     assert [gradient_updates(p) for _, p in models] == [0, 7, None, None]
     assert gradient_updates(tmp_path / "plain.zip") is None
-    assert selection.trained_models(models) == (models[1:], ["ep-00001.zip"])
-    assert selection.trained_models(models[:1]) == (models[:1], [])  # none trained: all are candidates
+    assert selection.trained_models(models) == (models[1:], ["ep-00001.zip"], True)
+    assert selection.trained_models(models[:1]) == (models[:1], [], False)  # none trained: all are candidates

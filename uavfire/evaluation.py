@@ -72,11 +72,16 @@ def checkpoint_policy(
         env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
         trust_pickle=trust_pickle,
     )
+    return _always(team), overrides
+
+
+def _always(team: Callable) -> Callable:
+    """A policy factory for :func:`evaluate` that gives ``team`` whatever the env and seed."""
 
     def factory(env, seed: int) -> Callable:
         return team
 
-    return factory, overrides
+    return factory
 
 
 def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Callable, dict[str, Any]]:
@@ -85,10 +90,10 @@ def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Call
     the controller, the geofence) flying with a critic that has learned nothing.  Returns
     the policy factory and the env overrides of the env it trains in."""
     from uavfire.agents.policy import team_policy
-    from uavfire.training.model_files import build_model, make_vec_env
+    from uavfire.training.model_files import build_model, config_env_overrides, make_vec_env
 
     model = build_model(config, make_vec_env(config.replace(num_envs=1)), buffer_size=1)
-    overrides = {k: v for k, v in config.env_kwargs().items() if k != "max_steps"}
+    overrides = config_env_overrides(config)
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     team = team_policy(
@@ -97,11 +102,7 @@ def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Call
         num_drones=config.num_drones,
         env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
     )
-
-    def factory(env, seed: int) -> Callable:
-        return team
-
-    return factory, overrides
+    return _always(team), overrides
 
 
 def evaluate(

@@ -229,6 +229,7 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
         + (" untrained network: success, fires, cells, m |" if untrained else ""),
         "| --- " * width + "|",
     ]
+    columns = "| {} " * width + "|"
     for row in summary:
         found = baselines.get(row["scenario"], {})
         heuristics = {name: value for name, value in found.items() if name != UNTRAINED}
@@ -240,7 +241,6 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
             )
             best = f"{name}: {_outcome(top)}"
         poi = row["success_rate_poi"]
-        columns = "| {} " * width + "|"
         lines.append(
             columns.format(
                 row["scenario"],

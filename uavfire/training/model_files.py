@@ -184,13 +184,17 @@ def load_trusted_sb3(path: Path, device: str = "cpu") -> Any:
             raise ValueError(f"cannot load model {str(path)!r}: {type(error).__name__}: {error}") from error
 
 
-def trained_env_overrides(path: str | Path) -> dict[str, Any]:
-    """Env overrides a saved model needs to see the env it was trained in (its run's
-    ``env_overrides`` and velocity observation; not ``max_steps``); {} when unknown."""
-    config = model_config(Path(path)) if Path(path).is_file() else None
-    if config is None:
-        return {}
+def config_env_overrides(config: TrainConfig) -> dict[str, Any]:
+    """Env overrides a policy of ``config`` needs to see the env it trains in (its
+    ``env_overrides`` and velocity observation; not ``max_steps``)."""
     return {k: v for k, v in config.env_kwargs().items() if k != "max_steps"}
+
+
+def trained_env_overrides(path: str | Path) -> dict[str, Any]:
+    """:func:`config_env_overrides` of the config a saved model was trained with; {} when
+    unknown."""
+    config = model_config(Path(path)) if Path(path).is_file() else None
+    return {} if config is None else config_env_overrides(config)
 
 
 def load_team_policy(

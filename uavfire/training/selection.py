@@ -79,16 +79,19 @@ def kept_models(run_dir: Path, every: int) -> list[tuple[int, Path]]:
     return [(n, p) for i, (n, p) in enumerate(found) if n % every == 0 or i == len(found) - 1]
 
 
-def trained_models(models: list[tuple[int, Path]]) -> tuple[list[tuple[int, Path]], list[str]]:
-    """The candidates among ``models`` ((episode, path) pairs) and the names of the untrained
-    ones left out: a model saved before its first gradient step is not a candidate (a file
-    that does not say counts as trained), unless no model was trained, when all are."""
+def trained_models(
+    models: list[tuple[int, Path]],
+) -> tuple[list[tuple[int, Path]], list[str], bool]:
+    """The candidates among ``models`` ((episode, path) pairs), the names of the untrained
+    ones left out, and whether any model was trained: a model saved before its first
+    gradient step is not a candidate (a file that does not say counts as trained), unless
+    no model was trained, when all are."""
     from uavfire.training.model_files import gradient_updates
 
     untrained = [(n, p) for n, p in models if gradient_updates(p) == 0]
     if len(untrained) == len(models):
-        return models, []
-    return [m for m in models if m not in untrained], [p.name for _, p in untrained]
+        return models, [], False
+    return [m for m in models if m not in untrained], [p.name for _, p in untrained], True
 
 
 def rank_key(row: dict[str, Any]) -> tuple[float, ...]:
@@ -176,7 +179,6 @@ def select_best(
 
     from uavfire.errors import UserError
     from uavfire.evaluation import checkpoint_policy, evaluate
-    from uavfire.training.model_files import gradient_updates
 
     run_dir = Path(run_dir)
     episodes = config.validation_episodes if episodes is None else episodes
@@ -188,9 +190,7 @@ def select_best(
     models = kept_models(run_dir, every)
     if not models:
         raise UserError(f"no kept models (models/ep-N.zip) in {run_dir} to choose from")
-    candidates, untrained = trained_models(models)
-    trained = candidates != models or any(gradient_updates(path) != 0 for _, path in models)
-    models = candidates
+    models, untrained, trained = trained_models(models)
     done = {row["model"]: row for row in read_rows(run_dir)}
     rows: list[dict[str, Any]] = []
     todo = []
