@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from uavfire.cli import main
 from uavfire.evaluation import evaluate, summarize, write_json
 
 SHORT = {"max_steps": 20}
+RECIPES = Path(__file__).resolve().parents[1] / "train"
 SUMMARY_KEYS = {
     "scenario",
     "policy",
@@ -170,3 +172,33 @@ def test_zero_episodes(capsys):
 def test_unknown_scenario(capsys):
     message = run_error(["eval", "--scenario", "9", "--policy", "random"], capsys)
     assert "scenario" in message
+
+
+def test_cli_untrained_flies_the_network_a_run_starts_from(tmp_path, capsys):
+    from uavfire.evaluation import untrained_policy
+    from uavfire.training.config import TrainConfig
+
+    out = tmp_path / "s6.json"
+    argv = ["eval", "--scenario", "6", "--policy", "untrained", "--episodes", "2", "--seed", "4"]
+    assert main([*argv, "--max-steps", "12", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    factory, overrides = untrained_policy(TrainConfig(scenario=6), max_steps=12)
+    expected, _ = evaluate(6, factory, episodes=2, seed=4, overrides=overrides, progress=False, label="x")
+    assert summary["policy"] == "untrained (seed 0)"
+    assert {**summary, "policy": "x"} == json.loads(json.dumps(expected))
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text("scenario: 6\nseed: 3\n")
+    assert main([*argv, "--max-steps", "12", "--recipe", str(recipe), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["policy"] == "untrained (seed 3)"
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--policy", "orbit", "--recipe", str(RECIPES / "scenario5.yaml")], "goes with --policy untrained"),
+        (["--policy", "untrained", "--recipe", "no/such.yaml"], "is not a file"),
+        (["--policy", "untrained", "--recipe", str(RECIPES / "scenario3.yaml")], "is scenario 3's, not 5's"),
+    ],
+)
+def test_cli_recipe_errors(extra, message, capsys):
+    assert message in run_error(["eval", "--scenario", "5", *extra, "--episodes", "1"], capsys)

@@ -139,6 +139,12 @@ def test_cli_render_and_its_errors(tmp_path, capsys):
     missing = tmp_path / "nothing.zip"
     assert main(["render", "--scenario", "1", "--checkpoint", str(missing), "--out", str(out)]) == 2
     assert "does not exist" in capsys.readouterr().err
+    untrained = tmp_path / "untrained.mp4"
+    argv = ["render", "--scenario", "6", "--policy", "untrained", "--out", str(untrained), "--steps", "2"]
+    assert main([*argv, "--width", "96", "--height", "64"]) == 0
+    assert iio.imread(untrained).shape == (3, 64, 96, 3)  # the reset frame and one per step
+    assert main([*argv, "--recipe", str(tmp_path / "none.yaml")]) == 2
+    assert "is not a file" in capsys.readouterr().err
 
 
 def test_scenario_pictures_and_sheet(tmp_path):

@@ -105,6 +105,11 @@ def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Call
     return _always(team), overrides
 
 
+def untrained_label(config: Any) -> str:
+    """How a summary names the untrained network of ``config`` (a ``TrainConfig``)."""
+    return f"untrained (seed {config.seed})"
+
+
 def evaluate(
     scenario: int,
     policy: str | Callable,

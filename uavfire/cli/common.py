@@ -1,22 +1,35 @@
-"""Arguments that several subcommands share: which policy flies (a saved model or a baseline)."""
+"""Arguments that several subcommands share: which policy flies (a saved model, a baseline,
+or the untrained network of a recipe)."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from uavfire.baselines import BASELINES
+from uavfire.baselines import BASELINES, UNTRAINED
+from uavfire.errors import UserError
 
 
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--scenario``, ``--checkpoint PATH | --policy NAME`` and ``--trust-pickle``."""
+    """``--scenario``, ``--checkpoint PATH | --policy NAME``, ``--recipe`` and ``--trust-pickle``."""
     parser.add_argument("--scenario", type=int, required=True, help="scenario 1..6")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument(
         "--checkpoint", type=Path, help="a model .zip saved by uavfire train (APE2-TD3 or TD3)"
     )
     source.add_argument(
-        "--policy", choices=BASELINES, help="a baseline (uavfire.baselines) instead of a checkpoint"
+        "--policy",
+        choices=(*BASELINES, UNTRAINED),
+        help="a baseline (uavfire.baselines) instead of a checkpoint; untrained: the network "
+        "a training run starts from, before its first gradient step",
+    )
+    parser.add_argument(
+        "--recipe",
+        type=Path,
+        help="with --policy untrained: the TrainConfig YAML whose network flies, e.g. "
+        "train/scenario5.yaml (default: the TrainConfig defaults, as uavfire train --scenario N)",
     )
     parser.add_argument(
         "--trust-pickle",
@@ -24,3 +37,37 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
         help="load an SB3 zip without uavfire metadata with SB3's loader, which unpickles it "
         "(runs code from the file: only for files you trust)",
     )
+
+
+def check_recipe_argument(args: argparse.Namespace) -> None:
+    """``--recipe`` belongs to ``--policy untrained`` (``UserError`` otherwise)."""
+    if args.recipe is not None and args.policy != UNTRAINED:
+        raise UserError("--recipe goes with --policy untrained only")
+    if args.recipe is not None and not args.recipe.is_file():
+        raise UserError(f"--recipe {str(args.recipe)!r} is not a file")
+
+
+def untrained_from_args(
+    args: argparse.Namespace, *, max_steps: int | None = None
+) -> tuple[Callable, dict[str, Any], str]:
+    """``--policy untrained``: the policy factory, env overrides and label of the recipe's
+    initialised network (``uavfire.evaluation.untrained_policy``) for ``--scenario`` and
+    ``--num-drones``.  A recipe of another scenario is a ``UserError``."""
+    from uavfire.evaluation import untrained_label, untrained_policy
+    from uavfire.training.config import from_mapping, load_yaml
+
+    team = {"scenario": args.scenario, "num_drones": args.num_drones}
+    if args.recipe is None:
+        config = from_mapping(team)
+    else:
+        try:
+            recipe = load_yaml(args.recipe)
+            if recipe.scenario != args.scenario:
+                raise UserError(
+                    f"--recipe {str(args.recipe)!r} is scenario {recipe.scenario}'s, not {args.scenario}'s"
+                )
+            config = from_mapping({"num_drones": args.num_drones}, recipe)
+        except ValueError as error:
+            raise UserError(str(error)) from None
+    factory, overrides = untrained_policy(config, max_steps=max_steps)
+    return factory, overrides, untrained_label(config)

@@ -4,6 +4,11 @@
     uavfire eval --scenario 5 --policy random --episodes 100 --seed 7 --json runs/eval/s5_random.json
     uavfire eval --scenario 5 --checkpoint runs/s5/checkpoints/ep-01000/model.zip \\
         --json runs/eval/s5.json --csv runs/eval/s5.csv
+    uavfire eval --scenario 3 --policy untrained --recipe train/scenario3.yaml --seed 1000
+
+``--policy untrained`` flies the network a run of the recipe (``--recipe``, default the
+TrainConfig defaults) starts from, before its first gradient step: the control that says
+what training adds.
 
 Every episode runs at the last curriculum level (5); episode ``k`` is reset with seed
 ``S + k`` (``--seed S``), so the same arguments give the same numbers.  A short table goes
@@ -19,7 +24,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from uavfire.cli.common import add_policy_arguments
+from uavfire.baselines import UNTRAINED
+from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
 from uavfire.errors import UserError
 from uavfire.evaluation import checkpoint_policy, evaluate, format_table, write_csv, write_json
 
@@ -50,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--num-drones must be in 1..16, got {args.num_drones}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_recipe_argument(args)
     from uavfire.outputs import check_output_file
 
     for flag, path in (("--json", args.json), ("--csv", args.csv)):
@@ -72,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
             trust_pickle=args.trust_pickle,
         )
         label = str(args.checkpoint)
+    elif args.policy == UNTRAINED:
+        policy, overrides, label = untrained_from_args(args, max_steps=args.max_steps)
     else:
         policy = label = args.policy
 

@@ -2,6 +2,7 @@
 
     uavfire render --scenario 5 --policy random --out runs/demo/s5_random.mp4
     uavfire render --scenario 5 --checkpoint runs/s5/checkpoints/final.zip --out s5.mp4 --camera top
+    uavfire render --scenario 3 --policy untrained --out runs/demo/s3_untrained.mp4
 
 One frame at each reset and one per control step (0.4 s of simulated time): ``--fps 2.5``
 plays in real time, the default 10 at four times real time.  ``--steps N`` control steps are
@@ -17,7 +18,8 @@ import logging
 import time
 from pathlib import Path
 
-from uavfire.cli.common import add_policy_arguments
+from uavfire.baselines import UNTRAINED
+from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +74,9 @@ def run(args: argparse.Namespace) -> int:
             env_overrides=overrides,
             trust_pickle=args.trust_pickle,
         )
+    elif args.policy == UNTRAINED:
+        factory, overrides, _ = untrained_from_args(args)
+        policy = factory(None, args.seed)
     else:
         policy = make_policy(args.policy, scenario=args.scenario, num_drones=args.num_drones, seed=args.seed)
     started = time.perf_counter()
@@ -107,6 +112,7 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise UserError(f"--width and --height must be even (H.264 yuv420p), got {size}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_recipe_argument(args)
     check_output_file(args.out, "--out")
 
 

@@ -25,6 +25,7 @@ from uavfire.evaluation import (
     STATISTICS,
     checkpoint_policy,
     evaluate,
+    untrained_label,
     untrained_policy,
     write_json,
 )
@@ -238,7 +239,7 @@ def _run_baselines(payload: Mapping[str, Any]) -> dict[str, Any]:
             if name == UNTRAINED:
                 config = from_mapping(dict(payload["train"]))
                 policy, overrides = untrained_policy(config, max_steps=config.max_steps)
-                label = f"{UNTRAINED} (seed {config.seed})"
+                label = untrained_label(config)
             summary, _ = evaluate(
                 scenario,
                 policy,
