@@ -301,6 +301,7 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
         "fig6_sheet.png",
         "success_s6.png",
         "success_sheet.png",
+        "tradeoff_sheet.png",
     ]
     table = (out / "results.md").read_text()
     assert "| untrained network: success, fires, cells, m |\n" + "| --- " * 11 + "|\n" in table
@@ -618,3 +619,19 @@ def test_a_grown_sweep_is_paced_by_the_folders_trials_until_one_of_its_own_ends(
     assert jobs.finished_trial_seconds(tmp_path) == [1600.0, 1200.0]
     assert jobs.trial_seconds(tmp_path / "missing.json") is None
     assert jobs.finished_trial_seconds(tmp_path / "nowhere") == []
+
+
+def test_paired_seed_values_leave_out_a_trial_missing_either_metric(tmp_path: Path):
+    (tmp_path / "results.csv").write_text(
+        "scenario,config,seed,distance_to_fire_mean,cells_viewed_mean\n"
+        "6,baseline,0,1.5,80\n"
+        "6,baseline,1,,90\n"  # no lit fire was ever near: no distance
+        "6,baseline,2,1.25,70\n"
+        "6,no_proximity,0,3.0,nan\n"
+    )
+    metrics = ("distance_to_fire_mean", "cells_viewed_mean")
+    assert read_seed_values(tmp_path, metrics, paired=True) == {
+        (6, "baseline"): {"distance_to_fire_mean": [1.5, 1.25], "cells_viewed_mean": [80.0, 70.0]},
+        (6, "no_proximity"): {"distance_to_fire_mean": [], "cells_viewed_mean": []},
+    }
+    assert read_seed_values(tmp_path, metrics)[(6, "baseline")]["cells_viewed_mean"] == [80.0, 90.0, 70.0]

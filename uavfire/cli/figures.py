@@ -26,7 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run_parser.add_argument("run_dir", type=Path, metavar="DIR", help="run folder (holds metrics.csv)")
     run_parser.set_defaults(_figures=_run_figures)
     sweep_parser = subcommands.add_parser(
-        "sweep", help="a sweep's tables (results.csv, summary.csv, results.md), Figure 6 and success plots"
+        "sweep",
+        help="a sweep's tables (results.csv, summary.csv, results.md), Figure 6, success, distance "
+        "and trade-off plots",
     )
     sweep_parser.add_argument("sweep_dir", type=Path, metavar="DIR", help="sweep folder (holds sweep.json)")
     sweep_parser.set_defaults(_figures=_sweep_figures)

@@ -163,10 +163,11 @@ def read_summary(out: str | Path) -> list[dict[str, Any]]:
 
 
 def read_seed_values(
-    out: str | Path, metrics: tuple[str, ...]
+    out: str | Path, metrics: tuple[str, ...], *, paired: bool = False
 ) -> dict[tuple[int, str], dict[str, list[float]]]:
     """(scenario, config) → metric → its value on each seed, from ``DIR/results.csv`` (empty
-    without one; a blank or unreadable value is left out)."""
+    without one; a blank or unreadable value is left out).  ``paired``: a trial is kept only
+    with every metric readable, so the lists line up seed by seed."""
     path = Path(out) / "results.csv"
     if not path.is_file():
         return {}
@@ -179,14 +180,21 @@ def read_seed_values(
         except (KeyError, TypeError, ValueError):
             continue
         cell = found.setdefault(key, {metric: [] for metric in metrics})
-        for metric in metrics:
-            try:
-                value = float(row.get(metric) or "nan")
-            except ValueError:
-                continue
-            if math.isfinite(value):
+        values = {metric: _finite(row.get(metric)) for metric in metrics}
+        if paired and None in values.values():
+            continue
+        for metric, value in values.items():
+            if value is not None:
                 cell[metric].append(value)
     return found
+
+
+def _finite(text: str | None) -> float | None:
+    try:
+        value = float(text or "nan")
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
 
 
 def read_baselines(out: str | Path) -> dict[int, dict[str, dict[str, Any]]]:

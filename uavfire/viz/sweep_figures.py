@@ -12,6 +12,10 @@ from ``DIR/summary.csv`` and the baselines' JSON:
   horizontal line; ``success_sheet.png`` the 2 × 3 sheet.
 - ``distance_sN.png``: the same for the mean distance from the fire surface, with the
   reward's optimal distance d* shaded; ``distance_sheet.png`` the 2 × 3 sheet.
+- ``tradeoff_sheet.png``: per scenario, each trial's cells viewed against its distance from
+  the fire surface (one marker per configuration, the baseline's seeds grey), the
+  baselines as labelled open markers and d* as a vertical line: coverage bought with
+  distance shows as a move up and to the right.
 """
 
 from __future__ import annotations
@@ -194,6 +198,68 @@ def draw_metric(
     axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 
 
+TRADEOFF = ("distance_to_fire_mean", "cells_viewed_mean")
+"""The trade-off plot's x and y: a trial's mean distance to the fire and cells viewed."""
+MARKERS = "sD^v<>phP*"
+"""One marker per ablated configuration, in ``CONFIGS`` order (the baseline's seeds: grey dots)."""
+
+
+def draw_tradeoff(
+    axis,
+    rows: list[dict[str, Any]],
+    scenario: int,
+    baselines: dict[str, dict],
+    pairs: dict[tuple[int, str], SEEDS],
+) -> None:
+    """Cells viewed against distance to the fire surface: each trial of ``rows``'
+    configurations a marker (``pairs``: :func:`uavfire.sweep.results.read_seed_values`
+    with ``paired=True``), each baseline an open marker with its name."""
+    import matplotlib.pyplot as plt
+
+    x_metric, y_metric = TRADEOFF
+    axis.set_title(f"scenario {scenario}: coverage against distance (one point a trial)", fontsize=10)
+    axis.set_xlabel("mean distance to fire surface (m)")
+    axis.set_ylabel("cells viewed")
+    from uavfire.sweep.spec import BASELINE_CONFIG, CONFIGS
+
+    colours = plt.get_cmap("tab10").colors
+    drawn = False
+    for row in rows:
+        values = pairs.get((row["scenario"], row["config"]), {})
+        x, y = values.get(x_metric, []), values.get(y_metric, [])
+        if not x:
+            continue
+        colour, marker = "0.45", "o"
+        if row["config"] != BASELINE_CONFIG:  # the same look on every scenario
+            index = CONFIGS.index(row["config"]) - 1 if row["config"] in CONFIGS else 0
+            colour, marker = colours[index % len(colours)], MARKERS[index % len(MARKERS)]
+        label = f"{_labels([row])[0]} ({len(x)})"
+        axis.scatter(x, y, s=28, color=colour, marker=marker, label=label, zorder=3, linewidths=0)
+        drawn = True
+    for name, summary in sorted(baselines.items()):
+        distance = summary["distance_to_fire"]["mean"]
+        if distance is None or not np.isfinite(distance):
+            continue
+        _, colour = BASELINE_STYLES.get(name, ("-", "black"))
+        cells = summary["cells_viewed"]["mean"]
+        axis.scatter([distance], [cells], s=40, facecolors="none", edgecolors=colour, zorder=2)
+        axis.annotate(
+            name, (distance, cells), xytext=(4, 3), textcoords="offset points", fontsize=7, color=colour
+        )
+        drawn = True
+    if not drawn:
+        _empty(axis, f"scenario {scenario}")
+        return
+    from uavfire.reward import RewardConfig
+
+    optimal = RewardConfig().optimal_distance
+    axis.axvline(optimal, color="0.6", lw=1.0, ls="--", label=f"d* = {optimal:g} m", zorder=1)
+    axis.margins(0.08)  # room for the baselines' names
+    axis.set_xlim(left=0.0)
+    axis.set_ylim(bottom=0.0)
+    axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+
+
 def make_sweep_figures(out: str | Path) -> list[Path]:
     """Draw every figure of the sweep in ``out``; returns the files written."""
     import matplotlib
@@ -225,14 +291,20 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
             draw_metric(axis, rows, scenario, baselines.get(scenario, {}), seeds, plot=plot)
             written.append(_save(figure, folder / f"{name}_s{scenario}.png"))
     if scenarios:
-        for name, plot in (("fig6", None), ("success", SUCCESS), ("distance", DISTANCE)):
+        pairs = read_seed_values(out, TRADEOFF, paired=True)
+        sheets: dict[str, Callable] = {
+            "fig6": lambda axis, s, rows: draw_fig6(axis, rows, s, seeds),
+            "success": lambda axis, s, rows: draw_metric(
+                axis, rows, s, baselines.get(s, {}), seeds, plot=SUCCESS
+            ),
+            "distance": lambda axis, s, rows: draw_metric(
+                axis, rows, s, baselines.get(s, {}), seeds, plot=DISTANCE
+            ),
+            "tradeoff": lambda axis, s, rows: draw_tradeoff(axis, rows, s, baselines.get(s, {}), pairs),
+        }
+        for name, draw in sheets.items():
             figure, axes = plt.subplots(2, 3, figsize=(18, 9))
             for index, axis in enumerate(axes.ravel()):
-                scenario = index + 1
-                rows = by_scenario.get(scenario, [])
-                if plot is None:
-                    draw_fig6(axis, rows, scenario, seeds)
-                else:
-                    draw_metric(axis, rows, scenario, baselines.get(scenario, {}), seeds, plot=plot)
+                draw(axis, index + 1, by_scenario.get(index + 1, []))
             written.append(_save(figure, folder / f"{name}_sheet.png"))
     return written
