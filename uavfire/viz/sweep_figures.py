@@ -216,12 +216,12 @@ def draw_tradeoff(
     with ``paired=True``), each baseline an open marker with its name."""
     import matplotlib.pyplot as plt
 
+    from uavfire.sweep.spec import BASELINE_CONFIG, CONFIGS
+
     x_metric, y_metric = TRADEOFF
     axis.set_title(f"scenario {scenario}: coverage against distance (one point a trial)", fontsize=10)
     axis.set_xlabel("mean distance to fire surface (m)")
     axis.set_ylabel("cells viewed")
-    from uavfire.sweep.spec import BASELINE_CONFIG, CONFIGS
-
     colours = plt.get_cmap("tab10").colors
     drawn = False
     for row in rows:
@@ -279,30 +279,30 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
     folder.mkdir(exist_ok=True)
     scenarios = sorted({row["scenario"] for row in summary} | set(baselines))
     by_scenario = {s: [row for row in summary if row["scenario"] == s] for s in scenarios}
+    pairs = read_seed_values(out, TRADEOFF, paired=True)
+    draws: dict[str, Callable] = {
+        "fig6": lambda axis, s, rows: draw_fig6(axis, rows, s, seeds),
+        "success": lambda axis, s, rows: draw_metric(
+            axis, rows, s, baselines.get(s, {}), seeds, plot=SUCCESS
+        ),
+        "distance": lambda axis, s, rows: draw_metric(
+            axis, rows, s, baselines.get(s, {}), seeds, plot=DISTANCE
+        ),
+        "tradeoff": lambda axis, s, rows: draw_tradeoff(axis, rows, s, baselines.get(s, {}), pairs),
+    }
+    # The per-scenario figures, inches per configuration (Figure 6 needs trials to draw).
+    widths = {"fig6": 0.55, "success": 0.45, "distance": 0.45}
     written = []
     for scenario in scenarios:
         rows = by_scenario[scenario]
-        if rows:
-            figure, axis = plt.subplots(figsize=(max(5.0, 0.55 * len(rows) + 3.0), 4.0))
-            draw_fig6(axis, rows, scenario, seeds)
-            written.append(_save(figure, folder / f"fig6_s{scenario}.png"))
-        for name, plot in (("success", SUCCESS), ("distance", DISTANCE)):
-            figure, axis = plt.subplots(figsize=(max(5.0, 0.45 * len(rows) + 3.0), 4.0))
-            draw_metric(axis, rows, scenario, baselines.get(scenario, {}), seeds, plot=plot)
+        for name, inches in widths.items():
+            if name == "fig6" and not rows:
+                continue
+            figure, axis = plt.subplots(figsize=(max(5.0, inches * len(rows) + 3.0), 4.0))
+            draws[name](axis, scenario, rows)
             written.append(_save(figure, folder / f"{name}_s{scenario}.png"))
     if scenarios:
-        pairs = read_seed_values(out, TRADEOFF, paired=True)
-        sheets: dict[str, Callable] = {
-            "fig6": lambda axis, s, rows: draw_fig6(axis, rows, s, seeds),
-            "success": lambda axis, s, rows: draw_metric(
-                axis, rows, s, baselines.get(s, {}), seeds, plot=SUCCESS
-            ),
-            "distance": lambda axis, s, rows: draw_metric(
-                axis, rows, s, baselines.get(s, {}), seeds, plot=DISTANCE
-            ),
-            "tradeoff": lambda axis, s, rows: draw_tradeoff(axis, rows, s, baselines.get(s, {}), pairs),
-        }
-        for name, draw in sheets.items():
+        for name, draw in draws.items():
             figure, axes = plt.subplots(2, 3, figsize=(18, 9))
             for index, axis in enumerate(axes.ravel()):
                 draw(axis, index + 1, by_scenario.get(index + 1, []))
