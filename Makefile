@@ -12,18 +12,29 @@ OUT ?=
 ARGS ?=
 TRAIN_ARGS := --scenario $(SCENARIO) $(if $(EPISODES),--episodes $(EPISODES)) $(if $(SEED),--seed $(SEED)) $(if $(OUT),--out $(OUT)) $(ARGS)
 
-.PHONY: setup test lint format train bench clean
+.PHONY: setup lock test lint format train bench clean
+
+# CONSTRAINTS: the exact versions the kept results were made with (`make lock` rewrites it
+# from .venv); `make setup CONSTRAINTS=` installs the newest versions pyproject.toml allows.
+CONSTRAINTS ?= constraints.txt
 
 # torch first and pinned: 2.13.0 is a CPU build on this machine's disk; an unpinned
 # torch (pulled in by stable-baselines3) would fetch a multi-GB CUDA build.
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[test,ray]'
+	$(BIN)/pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[test,ray]'
 	touch $@
 
 setup: $(BIN)/.installed
+
+# The local-version tag (torch's "+cpu") is dropped: `torch==2.13.0` matches the CPU build.
+lock:
+	@test -x $(BIN)/pip || { echo 'make lock: no $(VENV) to read versions from; run make setup CONSTRAINTS= first' >&2; exit 1; }
+	{ echo '# Exact versions of every package in .venv; written by `make lock`, read by `make setup`.'; \
+	  $(BIN)/pip freeze --all --exclude-editable | grep -v '^pip==' | sed 's/+[A-Za-z0-9.]*$$//'; } > $(CONSTRAINTS).tmp
+	mv $(CONSTRAINTS).tmp $(CONSTRAINTS)
 
 test: setup
 	$(BIN)/ruff check uavfire tests

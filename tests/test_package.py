@@ -207,3 +207,37 @@ def test_import_graph_sees_the_package():
 def test_no_import_cycle_among_uavfire_modules():
     cycle = find_cycle(import_graph())
     assert cycle is None, "module-level import cycle: " + " -> ".join(cycle)
+
+
+# ------------------------------------------------------------------------ pinned versions
+def read_pins() -> dict[str, str]:
+    """constraints.txt as {canonical name: exact version}; every line must be `name==version`."""
+    from packaging.utils import canonicalize_name
+
+    pins = {}
+    for line in (REPO_ROOT / "constraints.txt").read_text().splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        name, sep, version = line.partition("==")
+        assert sep and version and not set(version) & set(" <>=!~,;+"), f"not an exact pin: {line!r}"
+        pins[canonicalize_name(name)] = version
+    return pins
+
+
+def test_constraints_pin_every_dependency_exactly():
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11; the pins are made on 3.11
+    project = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["project"]
+    extras = project["optional-dependencies"]
+    declared = [Requirement(r) for r in project["dependencies"] + extras["ray"] + extras["test"]]
+    pins = read_pins()
+    for requirement in declared:
+        name = canonicalize_name(requirement.name)
+        assert name in pins, f"{requirement.name} is not pinned in constraints.txt (run `make lock`)"
+        assert requirement.specifier.contains(pins[name]), f"{name}=={pins[name]} breaks {requirement}"
+    # The Makefile installs torch on its own, before the package: the two pins must agree.
+    makefile = (REPO_ROOT / "Makefile").read_text()
+    assert f"pip install --quiet torch=={pins['torch']}\n" in makefile
+    assert "-c $(CONSTRAINTS)" in makefile
