@@ -36,9 +36,13 @@ lock:
 	  $(BIN)/pip freeze --all --exclude-editable | grep -v '^pip==' | sed 's/+[A-Za-z0-9.]*$$//'; } > $(CONSTRAINTS).tmp
 	mv $(CONSTRAINTS).tmp $(CONSTRAINTS)
 
+# The suite runs on one pytest-xdist worker per core, a test file to a worker (a file's
+# module fixtures are built once, and the Ray tests of test_sweep.py never run side by side).
+PYTEST_WORKERS ?= auto
+
 test: setup
 	$(BIN)/ruff check uavfire tests
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q
+	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
 
 lint: setup
 	$(BIN)/ruff check uavfire tests
