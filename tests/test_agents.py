@@ -133,7 +133,7 @@ class Recorder:
 
 
 def make_model(env, **kwargs) -> APE2TD3:
-    defaults = {"learning_starts": 0, "batch_size": 16, "policy_kwargs": TINY, "seed": 0}
+    defaults = {"learning_starts": 0, "batch_size": 16, "policy_kwargs": TINY, "seed": 0, "ape2_seed": 1}
     return APE2TD3("MlpPolicy", env, **{**defaults, **kwargs})
 
 
