@@ -296,3 +296,11 @@ def test_search_candidates_head_for_the_centre_round_it_and_apart_until_a_fire_i
     known = obs.copy()
     known[:, FIRST_FIRE_KNOWN] = 1.0
     assert not search_candidates(known, predictor)[1].any()
+
+
+def test_ape2_noise_is_seeded_from_seed_unless_given():
+    env = make_vec(num_sims=1)
+    derived = make_model(env, seed=5, ape2_seed=None).ape2_rng.random(4)
+    np.testing.assert_array_equal(derived, np.random.default_rng(6).random(4))
+    explicit = make_model(env, seed=5, ape2_seed=11).ape2_rng.random(4)
+    np.testing.assert_array_equal(explicit, np.random.default_rng(11).random(4))

@@ -286,7 +286,8 @@ class APE2TD3(TD3):
         default: the env's ``predict_immediate_reward`` when it has one.
     :param ape2: candidate settings (:class:`APE2Settings`).
     :param exploration: "ape2" or "gaussian".
-    :param ape2_seed: seed of the noise generator of the candidates.
+    :param ape2_seed: seed of the noise generator of the candidates; default ``seed + 1``
+        when SB3's ``seed`` is given (the trainer's choice), else unseeded.
     :param lean: run gradient steps by the lean update (``uavfire.agents.lean_td3``: SB3's
         maths, about twice as fast); False, or a setup it does not cover, runs SB3's ``train()``.
     Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
@@ -311,6 +312,8 @@ class APE2TD3(TD3):
             raise ValueError(f"exploration must be 'ape2' or 'gaussian', got {exploration!r}")
         self.exploration = exploration
         self.ape2 = ape2 or APE2Settings()
+        if ape2_seed is None and kwargs.get("seed") is not None:
+            ape2_seed = int(kwargs["seed"]) + 1
         self.ape2_rng = np.random.default_rng(ape2_seed)
         self.candidate_scorer = candidate_scorer
         self._previous_actions: np.ndarray | None = None
