@@ -93,3 +93,62 @@ def test_each_kept_reselection_is_its_validation_tables_best_and_evaluated_where
                 seed=settings["eval_seed"],
             )
             assert evaluation is not None, f"{copy}/eval.json is not the sweep's test evaluation"
+
+
+def _readme_trial_tables() -> list[tuple[int, dict[str, str]]]:
+    """(scenario, row) of each README table that lists kept trials one per row: a table headed
+    ``| configuration | success |`` under a bold line that names ``on scenario N``."""
+    import re
+
+    tables, scenario, header = [], None, None
+    for line in (REPO / "README.md").read_text().splitlines():
+        named = re.search(r"on scenario (\d)\b", line) if line.startswith("**") else None
+        if named:
+            scenario, header = int(named.group(1)), None
+        elif line.startswith("| configuration | success |") and scenario is not None:
+            header = [cell.strip() for cell in line.strip("|").split("|")]
+        elif line.startswith("|") and header and not line.startswith("| ---"):
+            tables.append((scenario, dict(zip(header, (c.strip() for c in line.strip("|").split("|"))))))
+        elif not line.startswith("|"):
+            header = None
+    return tables
+
+
+def test_the_readme_trial_tables_are_what_the_kept_evaluations_give():
+    """The README's per-scenario ablation tables are written by hand: each row of a kept trial
+    must give that trial's success, crashes, fires, cells, distance and delivered model."""
+    import csv
+    import re
+
+    with open(KEPT / "results.csv", newline="") as handle:
+        kept = {(int(r["scenario"]), r["config"], int(r["seed"])): r for r in csv.DictReader(handle)}
+    names = {"optimal distance": "optimal"}
+    rows = _readme_trial_tables()
+    assert len(rows) >= 40, f"found {len(rows)} trial rows in the README's ablation tables"
+    for scenario, row in rows:
+        label = row["configuration"]
+        trial = re.fullmatch(r"(?:without (?P<term>[a-z ]+?)|baseline)(?:,? seed (?P<seed>\d))?", label)
+        if trial is None:  # a span over seeds, not one trial
+            assert "seeds" in label, label
+            continue
+        term = trial["term"]
+        config = "baseline" if term is None else "no_" + names.get(term, term)
+        record = kept[(scenario, config, int(trial["seed"] or 0))]
+        where = f"scenario {scenario}, {label}"
+        percent = re.match(r"([\d.]+) %", row["success"])
+        assert float(percent.group(1)) == round(100 * float(record["success_rate"]), 1), where
+        for cause in ("fire", "boundary") if "(" in row["success"] else ():  # crashes, where listed
+            count = re.search(rf"(\d+) {cause}", row["success"])
+            assert int(count.group(1) if count else 0) == int(record[f"crash_causes_{cause}"]), where
+        for column, key in (
+            ("cells viewed", "cells_viewed_mean"),
+            ("distance to fire (m)", "distance_to_fire_mean"),
+        ):
+            shown = row[column]
+            places = len(shown.split(".")[1]) if "." in shown else 0
+            assert float(shown) == round(float(record[key]), places), f"{where}: {column}"
+        fires = next((v for k, v in row.items() if k.startswith("fires seen")), None)
+        if fires is not None:
+            places = len(fires.split(".")[1]) if "." in fires else 0
+            assert float(fires) == round(float(record["fires_seen_mean"]), places), f"{where}: fires"
+        assert row["delivered model"] == f"episode {record['selected_episode']}", where
