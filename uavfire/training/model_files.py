@@ -51,7 +51,6 @@ def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None
             heuristics=c.ape2_heuristics,
             search=c.ape2_search,
         ),
-        ape2_seed=c.seed + 1,
         learning_rate=c.learning_rate,
         buffer_size=c.buffer_size if buffer_size is None else buffer_size,
         learning_starts=c.learning_starts,
