@@ -140,15 +140,13 @@ def test_the_readme_trial_tables_are_what_the_kept_evaluations_give():
         for cause in ("fire", "boundary") if "(" in row["success"] else ():  # crashes, where listed
             count = re.search(rf"(\d+) {cause}", row["success"])
             assert int(count.group(1) if count else 0) == int(record[f"crash_causes_{cause}"]), where
+        fires = next((k for k in row if k.startswith("fires seen")), None)  # not every table has it
         for column, key in (
             ("cells viewed", "cells_viewed_mean"),
             ("distance to fire (m)", "distance_to_fire_mean"),
+            *([(fires, "fires_seen_mean")] if fires else []),
         ):
-            shown = row[column]
+            shown = row[column]  # compared at the precision the README prints
             places = len(shown.split(".")[1]) if "." in shown else 0
             assert float(shown) == round(float(record[key]), places), f"{where}: {column}"
-        fires = next((v for k, v in row.items() if k.startswith("fires seen")), None)
-        if fires is not None:
-            places = len(fires.split(".")[1]) if "." in fires else 0
-            assert float(fires) == round(float(record["fires_seen_mean"]), places), f"{where}: fires"
         assert row["delivered model"] == f"episode {record['selected_episode']}", where
