@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import shutil
 import signal
@@ -133,10 +134,27 @@ def test_summary_rows_match_a_hand_case():
     assert ablated["distance_to_fire_mean_iqm"] == pytest.approx(2.0)
     for row in summary:
         for metric in SUMMARY_METRICS:
+            if metric.startswith("actor_alone_"):  # no actor-alone evaluation in these rows
+                assert math.isnan(row[f"{metric}_iqm"])
+                continue
             assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
     table = markdown_table(summary, {})
     assert "| 3 | no_discovery | 3 | 76.7 % [" in table and table.count("\n") == 4
     assert "| 101 [100, 102] | 2.00 [2.00, 2.00] | 0.50 | – |\n" in table  # the baseline's row
+    # with the actor-alone evaluation of APE2 trials the table gains its column
+    for row in rows:
+        row.update(
+            actor_alone_success_rate=0.1 * (row["seed"] + 1),
+            actor_alone_no_avoidable_crash_rate=0.5,
+            actor_alone_distance_to_fire=3.0,
+        )
+    summary = summarize(rows)
+    for row in summary:
+        for metric in SUMMARY_METRICS:
+            assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
+    assert summary[0]["actor_alone_success_rate_iqm"] == pytest.approx(0.2)
+    table = markdown_table(summary, {})
+    assert "| 101 [100, 102] | 2.00 [2.00, 2.00] | 0.50 | – | 20.0 %, 50.0 %, 3.00 |\n" in table
 
 
 # ------------------------------------------------------------------ the spec
@@ -304,13 +322,24 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
         "tradeoff_sheet.png",
     ]
     table = (out / "results.md").read_text()
-    assert "| untrained network: success, fires, cells, m |\n" + "| --- " * 11 + "|\n" in table
+    header = (
+        "| untrained network: success, fires, cells, m | actor alone: success, no avoidable crash, m (IQM) |"
+    )
+    assert header + "\n" + "| --- " * 12 + "|\n" in table
     distance = untrained["distance_to_fire"]["mean"]
     outcome = (
         f"{100 * untrained['success_rate']:.1f} %, {untrained['fires_seen']['mean']:.1f}, "
-        f"{untrained['cells_viewed']['mean']:.0f}, {'–' if distance is None else f'{distance:.2f}'} |\n"
+        f"{untrained['cells_viewed']['mean']:.0f}, {'–' if distance is None else f'{distance:.2f}'} | "
     )
-    assert table.count(outcome) == 2  # the last column of both cells
+    assert table.count(outcome) == 2  # the untrained column of both cells
+    for row in results:  # APE2 trials are evaluated a second time, their actor alone
+        summary = json.loads((out / "evals" / "s6" / row["config"] / f"seed{row['seed']}.json").read_text())
+        assert summary["selection"] == "ape2" and abs(sum(summary["candidate_shares"].values()) - 1) < 1e-9
+        alone = summary["actor_alone"]
+        assert float(row["actor_alone_success_rate"]) == alone["success_rate"]
+        assert 0.0 <= alone["no_avoidable_crash_rate"] <= 1.0 and "cells_viewed" in alone
+        line = f"{100 * alone['success_rate']:.1f} %, {100 * alone['no_avoidable_crash_rate']:.1f} %, "
+        assert line in table
     assert "| 6 | no_discovery | 2 |" in table and "\nPer trial:\n" in table
     assert table.count("\n| 6 | ") == 2 + 4  # the two cells, then the four trials
     for row in results:

@@ -66,6 +66,16 @@ def test_tiny_run_writes_every_artefact(tiny_run: Path):
         assert terms == pytest.approx(float(row["reward"]), abs=1e-6)
     # Updates start after the 40-transition warm-up: later episodes carry losses.
     assert np.isfinite(float(rows[-1]["critic_loss"]))
+    # Executed actions by APE2 candidate family: empty in the random warm-up, then summing to 1;
+    # an episode the actor flew alone executed the actor's action only.
+    shares = [name for name in METRIC_COLUMNS if name.startswith("share_")]
+    assert shares == [f"share_{name}" for name in ("actor", "scaled", "noisy", "heuristic", "search")]
+    assert all(rows[0][name] == "" for name in [*shares, "actor_flown"])
+    for row in rows[2:]:
+        assert sum(float(row[name]) for name in shares) == pytest.approx(1.0, abs=1e-5)
+        assert row["actor_flown"] in ("0", "1")
+        if row["actor_flown"] == "1":
+            assert float(row["share_actor"]) == 1.0
     checkpoint = latest_checkpoint(tiny_run)
     assert checkpoint is not None and checkpoint.name == "ep-00005"
     assert {p.name for p in checkpoint.iterdir()} == {"model.zip", "replay.npz", "state.json", "rng.npz"}

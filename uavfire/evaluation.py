@@ -55,11 +55,12 @@ def checkpoint_policy(
     num_drones: int = 2,
     max_steps: int | None = None,
     trust_pickle: bool = False,
+    selection: str | None = None,
 ) -> tuple[Callable, dict[str, Any]]:
     """What ``uavfire eval --checkpoint PATH`` evaluates: a policy factory for :func:`evaluate`
-    (the model's deterministic team policy, ``uavfire.training.model_files.load_team_policy``,
-    at the last curriculum level) and the env overrides of the env it was trained in (its
-    ``env_overrides``; ``max_steps`` when given)."""
+    (the model's deterministic team policy, ``uavfire.training.model_files.load_team_policy``
+    with its ``selection``, at the last curriculum level) and the env overrides of the env it
+    was trained in (its ``env_overrides``; ``max_steps`` when given)."""
     from uavfire.training.model_files import load_team_policy, trained_env_overrides
 
     overrides = trained_env_overrides(path)
@@ -71,6 +72,7 @@ def checkpoint_policy(
         num_drones=num_drones,
         env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
         trust_pickle=trust_pickle,
+        selection=selection,
     )
     return _always(team), overrides
 
@@ -84,7 +86,9 @@ def _always(team: Callable) -> Callable:
     return factory
 
 
-def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Callable, dict[str, Any]]:
+def untrained_policy(
+    config: Any, *, max_steps: int | None = None, selection: str | None = None
+) -> tuple[Callable, dict[str, Any]]:
     """:func:`checkpoint_policy` of the network ``config`` (a ``TrainConfig``) starts from,
     before any gradient step: what is not learned (APE2's search and heuristic candidates,
     the controller, the geofence) flying with a critic that has learned nothing.  Returns
@@ -101,6 +105,7 @@ def untrained_policy(config: Any, *, max_steps: int | None = None) -> tuple[Call
         config.scenario,
         num_drones=config.num_drones,
         env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
+        selection=selection,
     )
     return _always(team), overrides
 
@@ -128,6 +133,7 @@ def evaluate(
     with the env and ``seed``.  A policy with a ``reset()`` method is reset at each episode start.
     ``overrides`` go to ``FireTeamEnv`` on top of ``curriculum_level=5``.  ``label``
     names the policy in the summary (default: the baseline name)."""
+    from uavfire.agents.policy import TeamPolicy
     from uavfire.env import FireTeamEnv
     from uavfire.scenarios import get_scenario
 
@@ -145,10 +151,18 @@ def evaluate(
         else:
             team = policy(env, seed)
             label = getattr(policy, "__name__", "policy") if label is None else label
+        counts = team.family_counts() if isinstance(team, TeamPolicy) else None
         rows = _run_episodes(env, team, episodes, seed, progress)
     finally:
         env.close()
-    return summarize(rows, scenario=scenario, policy=label, seed=seed), rows
+    summary = summarize(rows, scenario=scenario, policy=label, seed=seed)
+    if isinstance(team, TeamPolicy):
+        summary["selection"] = team.selection
+        if counts is not None:
+            from uavfire.agents.ape2 import family_shares
+
+            summary["candidate_shares"] = family_shares(team.family_counts() - counts)
+    return summary, rows
 
 
 def _run_episodes(env, team: Callable, episodes: int, seed: int, progress: bool) -> list[dict[str, Any]]:
@@ -250,6 +264,12 @@ def format_table(summary: dict[str, Any]) -> str:
         else:
             value = f"{stat['mean']:.2f} ± {stat['sd']:.2f}"
         lines.append(f"  {key.replace('_', ' '):<24} {value}")
+    if "selection" in summary:
+        lines.append(f"  {'selection':<24} {summary['selection']}")
+    if summary.get("candidate_shares"):
+        shares = summary["candidate_shares"]
+        shares = "  ".join(f"{name.removeprefix('share_')} {value:.3f}" for name, value in shares.items())
+        lines.append(f"  {'executed candidates':<24} {shares}")
     return "\n".join(lines)
 
 

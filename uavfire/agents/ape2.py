@@ -43,6 +43,9 @@ from uavfire.observation import decode
 
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 SELECTIONS = ("actor", "ape2")
+FAMILIES = ("actor", "scaled", "noisy", "heuristic", "search")
+"""Candidate families, in candidate order: the actor's action, its scaled copies, its noisy
+copies, the fire heuristics, the search candidates (``build_candidates``)."""
 
 # Heuristic candidates: a proportional approach to the optimal distance d* plus a patrol
 # (tangential) component.  The drone tracks its velocity setpoint with a ~0.5 s lag and
@@ -89,9 +92,20 @@ class APE2Settings:
 
     @property
     def num_candidates(self) -> int:
-        noisy = len(self.noise_sigmas) * self.draws_per_sigma
-        heuristic = (NUM_HEURISTICS if self.heuristics else 0) + (NUM_SEARCH if self.search else 0)
-        return 1 + len(self.action_scales) + noisy + heuristic
+        return len(self.families(noisy=True))
+
+    def families(self, *, noisy: bool, geometry: bool = True) -> np.ndarray:
+        """The family index (into :data:`FAMILIES`) of each candidate ``build_candidates``
+        builds, in its order; ``noisy``: with the noisy copies (a generator was given);
+        ``geometry``: with the heuristic and search candidates (a geometry was given)."""
+        counts = [
+            1,
+            len(self.action_scales),
+            len(self.noise_sigmas) * self.draws_per_sigma if noisy else 0,
+            NUM_HEURISTICS if self.heuristics and geometry else 0,
+            NUM_SEARCH if self.search and geometry else 0,
+        ]
+        return np.repeat(np.arange(len(FAMILIES)), counts)
 
 
 def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> CandidateScorer:
@@ -236,6 +250,8 @@ class APE2Policy(TD3Policy):
         self.candidate_scorer: CandidateScorer | None = None
         self.ape2_settings = APE2Settings()
         self.eval_rng = np.random.default_rng(0)
+        self.family_counts = np.zeros(len(FAMILIES), dtype=np.int64)
+        """Executed actions per candidate family since the last reset (``selection="ape2"``)."""
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
         actions = self.actor(observation)
@@ -244,7 +260,7 @@ class APE2Policy(TD3Policy):
         if self.selection != "ape2":
             raise ValueError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
         obs_np = observation.detach().cpu().numpy()
-        chosen = select_action(
+        chosen, families = choose_candidates(
             self.critic,
             observation,
             obs_np,
@@ -254,6 +270,7 @@ class APE2Policy(TD3Policy):
             self.candidate_scorer,
             None,
         )
+        self.family_counts += np.bincount(families, minlength=len(FAMILIES))
         return th.as_tensor(chosen, dtype=actions.dtype, device=actions.device)
 
 
@@ -268,6 +285,23 @@ def select_action(
     previous: np.ndarray | None,
 ) -> np.ndarray:
     """The argmax candidate per row (B, 3), in [−1, 1]."""
+    return choose_candidates(
+        critic, observations, obs_np, actor_actions, settings, rng, candidate_scorer, previous
+    )[0]
+
+
+def choose_candidates(
+    critic: Any,
+    observations: th.Tensor,
+    obs_np: np.ndarray,
+    actor_actions: np.ndarray,
+    settings: APE2Settings,
+    rng: np.random.Generator | None,
+    candidate_scorer: CandidateScorer | None,
+    previous: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The argmax candidate per row (B, 3), in [−1, 1], and its family (B,) (an index into
+    :data:`FAMILIES`)."""
     geometry = getattr(candidate_scorer, "geometry", None)
     candidates, valid = build_candidates(actor_actions, obs_np, settings, rng, geometry)
     immediate = candidate_scorer(obs_np, candidates) if candidate_scorer is not None else None
@@ -275,7 +309,17 @@ def select_action(
         critic, observations, candidates, valid, immediate, previous, settings.energy_coef
     )
     best = np.argmax(scores, axis=1)
-    return candidates[np.arange(len(best)), best]
+    families = settings.families(noisy=rng is not None, geometry=geometry is not None)
+    return candidates[np.arange(len(best)), best], families[best]
+
+
+def family_shares(counts: np.ndarray) -> dict[str, float] | None:
+    """``{"share_<family>": share}`` of executed actions from per-family counts (5,), or None
+    when no action was counted."""
+    total = float(np.sum(counts))
+    if total <= 0:
+        return None
+    return {f"share_{name}": float(count) / total for name, count in zip(FAMILIES, counts)}
 
 
 class APE2TD3(TD3):
@@ -290,6 +334,20 @@ class APE2TD3(TD3):
         when SB3's ``seed`` is given (so a seeded run is reproducible), else unseeded.
     :param lean: run gradient steps by the lean update (``uavfire.agents.lean_td3``: SB3's
         maths, about twice as fast); False, or a setup it does not cover, runs SB3's ``train()``.
+    :param distill: weight β of the actor's distillation term (APE2 only).  0: TD3's actor
+        loss, −mean Q_1(s, μ(s)).  Above 0 the actor learns what APE2 finds, in TD3+BC's form
+        (Fujimoto & Gu 2021) with APE2's choice as the target:
+        ``−α·mean Q_1(s, μ(s)) / mean|Q_1(s, μ(s))| + β·mean (μ(s) − a*(s))²``, where a*(s) is
+        the candidate APE2 chose at s (stored beside each transition, also where the actor's
+        own action was executed) and α is ``distill_q_weight``.  The lean update only.
+    :param distill_q_weight: α above (0: pure distillation of APE2's choice).
+    :param actor_episode_share: share of episodes (drawn per simulator at each episode start)
+        in which, after the warm-up, the actor's own action is executed for every drone of the
+        simulator while APE2's choice is still computed and stored as the target: the states
+        the actor reaches on its own are labelled by APE2 (DAgger, Ross et al. 2011), and the
+        critics learn what the actor's own actions lead to.
+    :param dagger_seed: seed of the generator of those draws; default ``seed + 2`` when SB3's
+        ``seed`` is given.
     Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
     random actions, as SB3.
     """
@@ -306,15 +364,39 @@ class APE2TD3(TD3):
         exploration: str = "ape2",
         ape2_seed: int | None = None,
         lean: bool = True,
+        distill: float = 0.0,
+        distill_q_weight: float = 0.0,
+        actor_episode_share: float = 0.0,
+        dagger_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
         if exploration not in ("ape2", "gaussian"):
             raise ValueError(f"exploration must be 'ape2' or 'gaussian', got {exploration!r}")
+        if exploration != "ape2" and (distill or actor_episode_share):
+            raise ValueError(
+                "distill and actor_episode_share need exploration='ape2' (APE2's choice is the target)"
+            )
+        if not 0.0 <= actor_episode_share <= 1.0:
+            raise ValueError(f"actor_episode_share must be in [0, 1], got {actor_episode_share!r}")
         self.exploration = exploration
         self.ape2 = ape2 or APE2Settings()
         if ape2_seed is None and kwargs.get("seed") is not None:
             ape2_seed = int(kwargs["seed"]) + 1
+        if dagger_seed is None and kwargs.get("seed") is not None:
+            dagger_seed = int(kwargs["seed"]) + 2
         self.ape2_rng = np.random.default_rng(ape2_seed)
+        self.distill = float(distill)
+        self.distill_q_weight = float(distill_q_weight)
+        self.actor_episode_share = float(actor_episode_share)
+        self.dagger_rng = np.random.default_rng(dagger_seed)
+        self.label_actions: np.ndarray | None = None
+        """APE2's choice at each stored transition's state, shaped as the replay's actions
+        (only with ``distill``)."""
+        self._pending_labels: np.ndarray | None = None
+        self._actor_rows: np.ndarray | None = None
+        self._finished_flown: np.ndarray | None = None
+        self.family_counts: np.ndarray | None = None
+        """(rows, 5) executed actions per candidate family in each row's current episode."""
         self.candidate_scorer = candidate_scorer
         self._previous_actions: np.ndarray | None = None
         self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
@@ -325,6 +407,8 @@ class APE2TD3(TD3):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._attach_predictor(self.env)
+        if self.distill and self.replay_buffer is not None:
+            self.label_actions = np.zeros_like(self.replay_buffer.actions)
 
     def _attach_predictor(self, env: Any) -> None:
         if self.candidate_scorer is None and env is not None and hasattr(env, "predict_immediate_reward"):
@@ -346,13 +430,21 @@ class APE2TD3(TD3):
             "_previous_actions",
             "ape2_rng",
             "_lean_update",
+            "dagger_rng",
+            "label_actions",
+            "_pending_labels",
+            "_actor_rows",
+            "_finished_flown",
+            "family_counts",
         ]
 
     # ------------------------------------------------------------ the hook
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        if self.exploration == "gaussian" or self.num_timesteps < learning_starts:
+        warming_up = self.num_timesteps < learning_starts
+        self._pending_labels = None
+        if self.exploration == "gaussian" or (warming_up and not self.distill):
             action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
@@ -360,7 +452,7 @@ class APE2TD3(TD3):
             with th.no_grad():
                 actor_actions = self.actor(obs_tensor).cpu().numpy()
             previous = self._previous(n_envs)
-            buffer_action = select_action(
+            chosen, families = choose_candidates(
                 self.critic,
                 obs_tensor,
                 np.asarray(self._last_obs, dtype=np.float32),
@@ -369,7 +461,19 @@ class APE2TD3(TD3):
                 self.ape2_rng,
                 self.candidate_scorer,
                 previous,
-            ).astype(np.float32)
+            )
+            chosen = chosen.astype(np.float32)
+            self._pending_labels = chosen
+            if warming_up:  # the random warm-up acts; APE2's choice is only the target
+                action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+                self._previous(n_envs)[:] = buffer_action
+                return action, buffer_action
+            buffer_action = chosen
+            flown = self._actor_flown(n_envs)
+            if flown.any():
+                buffer_action = np.where(flown[:, None], actor_actions.astype(np.float32), chosen)
+                families = np.where(flown, 0, families)
+            self._family_counts(n_envs)[np.arange(n_envs), families] += 1
             space = self.action_space
             if np.all(space.low == -1.0) and np.all(space.high == 1.0):
                 action = buffer_action  # executed exactly as stored (no unscale round-off)
@@ -377,6 +481,33 @@ class APE2TD3(TD3):
                 action = self.policy.unscale_action(buffer_action)
         self._previous(n_envs)[:] = buffer_action
         return action, buffer_action
+
+    def _actor_flown(self, n_envs: int) -> np.ndarray:
+        if self._actor_rows is None or len(self._actor_rows) != n_envs:
+            self._actor_rows = np.zeros(n_envs, dtype=bool)
+        return self._actor_rows
+
+    def _family_counts(self, n_envs: int) -> np.ndarray:
+        if self.family_counts is None or len(self.family_counts) != n_envs:
+            self.family_counts = np.zeros((n_envs, len(FAMILIES)), dtype=np.int64)
+        return self.family_counts
+
+    def _drones_per_sim(self) -> int:
+        drones = int(getattr(self.env, "num_drones", 1) or 1)
+        return drones if self.n_envs % drones == 0 else 1
+
+    def take_episode_shares(self, sim: int) -> tuple[dict[str, float] | None, bool]:
+        """The candidate-family shares of the executed actions in simulator ``sim``'s finished
+        episode (None during the random warm-up) and whether the actor flew it alone
+        (``actor_episode_share``); its counts are reset."""
+        drones = self._drones_per_sim()
+        rows = slice(sim * drones, (sim + 1) * drones)
+        counts = self._family_counts(self.n_envs)
+        shares = family_shares(counts[rows].sum(axis=0))
+        counts[rows] = 0
+        finished = self._finished_flown
+        flown = finished is not None and sim < len(finished) and bool(finished[sim])
+        return shares, flown and shares is not None
 
     def _previous(self, n_envs: int) -> np.ndarray:
         if self._previous_actions is None or len(self._previous_actions) != n_envs:
@@ -392,9 +523,21 @@ class APE2TD3(TD3):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        if self.label_actions is not None:
+            labels = buffer_action if self._pending_labels is None else self._pending_labels
+            self.label_actions[replay_buffer.pos] = labels
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        done = np.asarray(dones, dtype=bool)
         if self._previous_actions is not None and len(self._previous_actions) == len(dones):
-            self._previous_actions[np.asarray(dones, dtype=bool)] = 0.0  # a new episode has no a_prev
+            self._previous_actions[done] = 0.0  # a new episode has no a_prev
+        if self.actor_episode_share and done.any():
+            drones = self._drones_per_sim()
+            flown = self._actor_flown(len(dones)).reshape(-1, drones)
+            if self._finished_flown is None or len(self._finished_flown) != len(flown):
+                self._finished_flown = np.zeros(len(flown), dtype=bool)
+            for sim in np.flatnonzero(done.reshape(-1, drones).any(axis=1)):
+                self._finished_flown[sim] = flown[sim].all()
+                flown[sim] = self.dagger_rng.random() < self.actor_episode_share
 
     # ------------------------------------------------------------ losses
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
@@ -404,6 +547,13 @@ class APE2TD3(TD3):
         values.pop("train/actor_loss", None)  # TD3 records it only in steps with an actor update
         self.logger.name_to_excluded.pop("train/actor_loss", None)
         if not (getattr(self, "lean", True) and lean_train(self, gradient_steps, batch_size)):
+            if self.distill:
+                from uavfire.agents.lean_td3 import unsupported
+
+                reason = unsupported(self) or "lean=False"
+                raise ValueError(
+                    f"actor distillation runs in the lean update only, which this model cannot take: {reason}"
+                )
             super().train(gradient_steps, batch_size)
         for name in ("actor_loss", "critic_loss"):
             if f"train/{name}" in values:

@@ -240,21 +240,25 @@ def _arrays(buffer: ReplayBuffer) -> tuple[np.ndarray, ...]:
 
 class _Batch:
     """Replay samples drawn as SB3's ``ReplayBuffer.sample`` draws them, gathered into
-    preallocated tensors from zero-copy views of the buffer's arrays."""
+    preallocated tensors from zero-copy views of the buffer's arrays (and of ``labels``, an
+    array shaped as the buffer's actions, when given: APE2's choice at each state)."""
 
-    def __init__(self, buffer: ReplayBuffer, batch_size: int) -> None:
+    def __init__(self, buffer: ReplayBuffer, batch_size: int, labels: np.ndarray | None = None) -> None:
         self.buffer = buffer
         self.arrays = _arrays(buffer)
+        self.labels = labels
         self.batch_size = batch_size
         self.n_envs = buffer.n_envs
         rows = buffer.buffer_size * buffer.n_envs
         self.sources = [th.from_numpy(a.reshape(rows, -1)) for a in self.arrays[:3]]
         self.sources += [th.from_numpy(a.reshape(rows)) for a in self.arrays[3:]]
+        if labels is not None:
+            self.sources.append(th.from_numpy(labels.reshape(rows, -1)))
         self.outputs = [th.empty((batch_size, *s.shape[1:]), dtype=s.dtype) for s in self.sources]
 
-    def valid(self, buffer: ReplayBuffer, batch_size: int) -> bool:
+    def valid(self, buffer: ReplayBuffer, batch_size: int, labels: np.ndarray | None = None) -> bool:
         """Still the model's buffer, with the arrays the views were made of."""
-        if buffer is not self.buffer or batch_size != self.batch_size:
+        if buffer is not self.buffer or batch_size != self.batch_size or labels is not self.labels:
             return False
         mine = self.arrays
         return (
@@ -277,9 +281,13 @@ class _Batch:
         index = th.from_numpy(batch_inds * self.n_envs + env_indices)
         for source, out in zip(self.sources, self.outputs):
             th.index_select(source, 0, index, out=out)
-        obs, next_obs, actions, rewards, dones, timeouts = self.outputs
+        obs, next_obs, actions, rewards, dones, timeouts = self.outputs[:6]
         batch = self.batch_size
         return obs, actions, next_obs, rewards.view(batch, 1), (dones * (1 - timeouts)).view(batch, 1)
+
+    def drawn_labels(self) -> th.Tensor:
+        """The labels of the rows the last :meth:`draw` gathered."""
+        return self.outputs[6]
 
 
 class LeanUpdate:
@@ -302,7 +310,12 @@ class LeanUpdate:
         ]
         self.actor_adam = _Adam(model.actor.optimizer)
         self.critic_adam = _Adam(model.critic.optimizer)
-        self.batch = _Batch(model.replay_buffer, batch_size)
+        self.labels = getattr(model, "label_actions", None) if getattr(model, "distill", 0.0) else None
+        self.batch = _Batch(model.replay_buffer, batch_size, self.labels)
+        self.distill = float(getattr(model, "distill", 0.0))
+        self.distill_q_weight = float(getattr(model, "distill_q_weight", 0.0))
+        if self.distill and self.labels is None:
+            raise ValueError("distillation needs the model's label_actions beside the replay buffer")
         self.obs_dim = int(model.observation_space.shape[0])
         action_dim = int(np.prod(model.action_space.shape))
         self.noise = th.empty((batch_size, action_dim))
@@ -315,7 +328,8 @@ class LeanUpdate:
             and model.policy is self.policy
             and self.actor_adam.valid()
             and self.critic_adam.valid()
-            and self.batch.valid(model.replay_buffer, batch_size)
+            and self.batch.valid(model.replay_buffer, batch_size, self.labels)
+            and self.labels is (getattr(model, "label_actions", None) if self.distill else None)
         )
 
     def run(self, gradient_steps: int) -> tuple[list[th.Tensor], list[th.Tensor]]:
@@ -358,14 +372,35 @@ class LeanUpdate:
                     continue
                 # Delayed actor: maximise Q_1(s, mu(s)) through the just-updated critic.
                 chosen, actor_inputs = actor.forward_keep(obs)
-                q, q_inputs = q1.forward_keep(th.cat([obs, chosen], dim=1))
-                actor_losses.append(-q.mean())
-                _, action_grad = q1.backward(q_inputs, q, actor_grad, action_columns)
+                if self.distill:
+                    loss, action_grad = self._distill_loss(obs, chosen)
+                    actor_losses.append(loss)
+                else:
+                    q, q_inputs = q1.forward_keep(th.cat([obs, chosen], dim=1))
+                    actor_losses.append(-q.mean())
+                    _, action_grad = q1.backward(q_inputs, q, actor_grad, action_columns)
                 self.actor_adam.step(actor.backward(actor_inputs, chosen, action_grad)[0])
                 for targets, sources in self.polyak:
                     th._foreach_mul_(targets, 1 - tau)
                     th._foreach_add_(targets, sources, alpha=tau)
         return actor_losses, critic_losses
+
+    def _distill_loss(self, obs: th.Tensor, chosen: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """The distilling actor loss ``−α·mean Q_1 / mean|Q_1| + β·mean (μ(s) − a*)²`` (the
+        normaliser held constant, as TD3+BC's λ) of the batch just drawn, and its gradient
+        with respect to the actor's actions ``chosen``."""
+        target = self.batch.drawn_labels()
+        difference = chosen - target
+        loss = difference.pow(2).mean().mul_(self.distill)
+        action_grad = difference.mul(2.0 * self.distill / difference.numel())
+        if self.distill_q_weight:
+            q1 = self.critics[0]
+            q, q_inputs = q1.forward_keep(th.cat([obs, chosen], dim=1))
+            scale = self.distill_q_weight / q.abs().mean().clamp_min(1e-6)
+            loss = loss - scale * q.mean()
+            grad = th.full_like(q, -float(scale) / q.numel())
+            action_grad = action_grad + q1.backward(q_inputs, q, grad, slice(self.obs_dim, None))[1]
+        return loss, action_grad
 
 
 def lean_train(model: Any, gradient_steps: int, batch_size: int = 100) -> bool:

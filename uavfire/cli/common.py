@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from uavfire.agents.policy import SELECTIONS
 from uavfire.baselines import BASELINES, UNTRAINED
 from uavfire.errors import UserError
 
@@ -32,6 +33,14 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
         "train/scenario5.yaml (default: the TrainConfig defaults, as uavfire train --scenario N)",
     )
     parser.add_argument(
+        "--selection",
+        choices=SELECTIONS,
+        default=None,
+        help="how a trained or untrained network acts: actor (its actor alone), ape2 (APE2's choice "
+        "among all candidates), ape2-paper (APE2 with the paper's candidates only: the actor's "
+        "action and its scaled copies); default ape2 for APE2 models, actor for plain TD3",
+    )
+    parser.add_argument(
         "--trust-pickle",
         action="store_true",
         help="load an SB3 zip without uavfire metadata with SB3's loader, which unpickles it "
@@ -40,9 +49,14 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def check_recipe_argument(args: argparse.Namespace) -> None:
-    """``--recipe`` belongs to ``--policy untrained`` (``UserError`` otherwise)."""
+    """``--recipe`` belongs to ``--policy untrained``, ``--selection`` to a network
+    (``--checkpoint`` or ``--policy untrained``) (``UserError`` otherwise)."""
     if args.recipe is not None and args.policy != UNTRAINED:
         raise UserError("--recipe goes with --policy untrained only")
+    if args.selection is not None and args.checkpoint is None and args.policy != UNTRAINED:
+        raise UserError(
+            f"--selection goes with --checkpoint or --policy untrained, not --policy {args.policy}"
+        )
     if args.recipe is not None and not args.recipe.is_file():
         raise UserError(f"--recipe {str(args.recipe)!r} is not a file")
 
@@ -69,5 +83,8 @@ def untrained_from_args(
             config = from_mapping({"num_drones": args.num_drones}, recipe)
         except ValueError as error:
             raise UserError(str(error)) from None
-    factory, overrides = untrained_policy(config, max_steps=max_steps)
+    try:
+        factory, overrides = untrained_policy(config, max_steps=max_steps, selection=args.selection)
+    except ValueError as error:
+        raise UserError(str(error)) from None
     return factory, overrides, untrained_label(config)

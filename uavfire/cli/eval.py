@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
             num_drones=args.num_drones,
             max_steps=args.max_steps,
             trust_pickle=args.trust_pickle,
+            selection=args.selection,
         )
         label = str(args.checkpoint)
     elif args.policy == UNTRAINED:

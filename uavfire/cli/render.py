@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
             num_drones=args.num_drones,
             env_overrides=overrides,
             trust_pickle=args.trust_pickle,
+            selection=args.selection,
         )
     elif args.policy == UNTRAINED:
         factory, overrides, _ = untrained_from_args(args)

@@ -58,8 +58,8 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
     overrides = {
         field: getattr(args, attr) for attr, field in names.items() if getattr(args, attr) is not None
     }
-    if args.no_ape2:
-        overrides["ape2"] = False
+    if args.no_ape2:  # plain TD3: no APE2 choice to distil or label with
+        overrides.update(ape2=False, actor_distill=0.0, actor_episode_share=0.0)
     if args.no_video:
         overrides["video"] = False
     return overrides

@@ -206,22 +206,37 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
     return flatten(summary)
 
 
+ACTOR_ALONE = "actor_alone"
+"""Key of an APE2 trial's second evaluation, its actor alone (``--selection actor``)."""
+ACTOR_ALONE_KEYS = ("success_rate", "no_avoidable_crash_rate", *STATISTICS)
+
+
 def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str, Any]:
-    """``uavfire eval --checkpoint MODEL``: the trained env, the run's episode length."""
+    """``uavfire eval --checkpoint MODEL``: the trained env, the run's episode length, the
+    model's default selection; an APE2 model is also evaluated with its actor alone on the
+    same episodes, kept under :data:`ACTOR_ALONE` (rates, and each statistic's mean)."""
     scenario = int(payload["scenario"])
-    factory, overrides = checkpoint_policy(
-        model, scenario, num_drones=config.num_drones, max_steps=config.max_steps
-    )
-    summary, _ = evaluate(
-        scenario,
-        factory,
-        episodes=int(payload["eval_episodes"]),
-        seed=int(payload["eval_seed"]),
-        num_drones=config.num_drones,
-        overrides=overrides,
-        progress=False,
-        label=f"{payload['config']} seed {payload['seed']}",
-    )
+    summaries = {}
+    for selection in (None, "actor") if config.ape2 else (None,):
+        factory, overrides = checkpoint_policy(
+            model, scenario, num_drones=config.num_drones, max_steps=config.max_steps, selection=selection
+        )
+        summaries[selection], _ = evaluate(
+            scenario,
+            factory,
+            episodes=int(payload["eval_episodes"]),
+            seed=int(payload["eval_seed"]),
+            num_drones=config.num_drones,
+            overrides=overrides,
+            progress=False,
+            label=f"{payload['config']} seed {payload['seed']}",
+        )
+    summary = summaries[None]
+    if "actor" in summaries:
+        alone = summaries["actor"]
+        summary[ACTOR_ALONE] = {
+            key: alone[key]["mean"] if key in STATISTICS else alone[key] for key in ACTOR_ALONE_KEYS
+        }
     return summary
 
 

@@ -29,13 +29,18 @@ SUMMARY_METRICS = (
     "cells_viewed_mean",
     "success_rate_without_random_crash",
     "distance_to_fire_mean",
+    "actor_alone_success_rate",
+    "actor_alone_no_avoidable_crash_rate",
+    "actor_alone_distance_to_fire",
 )
 """Per (scenario, config): ``<metric>_iqm``, ``_ci_low``, ``_ci_high`` and ``_poi`` (the
 probability that a seed of this configuration beats a seed of ``baseline``).  The fourth is
 success among the episodes that no random crash (scenario 5) ended; the last the mean
 distance from the fire surface, which the reward's proximity and optimal-distance terms pull
-to d* = 1 m: where the untrained network already succeeds, it is what training changes."""
-LOWER_IS_BETTER = frozenset({"distance_to_fire_mean"})
+to d* = 1 m: where the untrained network already succeeds, it is what training changes.
+The ``actor_alone_`` metrics are the same model's actor flying without APE2's selection
+(``uavfire.sweep.jobs.ACTOR_ALONE``; empty for plain TD3, whose actor is what it evaluates)."""
+LOWER_IS_BETTER = frozenset({"distance_to_fire_mean", "actor_alone_distance_to_fire"})
 """Metrics whose ``_poi`` is the probability of a lower value than the baseline's."""
 
 
@@ -229,12 +234,14 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
     heuristic baseline (by success, then cells viewed) and, where the sweep measured it, the
     untrained network (``uavfire.baselines.UNTRAINED``)."""
     untrained = any(UNTRAINED in found for found in baselines.values())
-    width = 11 if untrained else 10
+    alone = any(not math.isnan(row.get("actor_alone_success_rate_iqm", math.nan)) for row in summary)
+    width = 10 + untrained + alone
     lines = [
         "| scenario | configuration | seeds | success, IQM [95 % CI] | success without random crash "
         "| fires seen | cells viewed | distance to fire (m) | P(beats baseline), success "
         "| best heuristic: success, fires, cells, m |"
-        + (" untrained network: success, fires, cells, m |" if untrained else ""),
+        + (" untrained network: success, fires, cells, m |" if untrained else "")
+        + (" actor alone: success, no avoidable crash, m (IQM) |" if alone else ""),
         "| --- " * width + "|",
     ]
     columns = "| {} " * width + "|"
@@ -262,9 +269,22 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
                 "–" if math.isnan(poi) else f"{poi:.2f}",
                 best,
                 *([_outcome(found[UNTRAINED]) if UNTRAINED in found else "–"] if untrained else []),
+                *([_alone(row)] if alone else []),
             )
         )
     return "\n".join(lines) + "\n"
+
+
+def _alone(row: dict[str, Any]) -> str:
+    """A summary row's actor-alone IQMs as "success, no avoidable crash, m" (– for plain TD3)."""
+    success = row.get("actor_alone_success_rate_iqm", math.nan)
+    if math.isnan(success):
+        return "–"
+    safe = row["actor_alone_no_avoidable_crash_rate_iqm"]
+    distance = row["actor_alone_distance_to_fire_iqm"]
+    return f"{100 * success:.1f} %, {100 * safe:.1f} %, " + (
+        "–" if math.isnan(distance) else f"{distance:.2f}"
+    )
 
 
 def _outcome(summary: dict[str, Any]) -> str:
@@ -285,6 +305,9 @@ def trials_table(rows: list[dict[str, Any]]) -> str:
         "| fires seen | cells viewed | distance to fire (m) | train time |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    alone = any(_finite(row.get("actor_alone_success_rate")) for row in rows)
+    if alone:
+        lines = [lines[0] + " actor alone: success, no avoidable crash, m |", lines[1] + " --- |"]
     for row in rows:
         crashes = "/".join(str(int(float(row[f"crash_causes_{c}"]))) for c in ("fire", "boundary", "random"))
         wall = row.get("train_wall_s")
@@ -301,8 +324,21 @@ def trials_table(rows: list[dict[str, Any]]) -> str:
                 float(row["distance_to_fire_mean"]),
                 f"{float(wall) / 60:.1f} min" if _finite(wall) else "–",
             )
+            + (f" {_trial_alone(row)} |" if alone else "")
         )
     return "\n".join(lines) + "\n"
+
+
+def _trial_alone(row: dict[str, Any]) -> str:
+    """A trial's actor-alone evaluation as "success, no avoidable crash, m" (– when absent)."""
+    if not _finite(row.get("actor_alone_success_rate")):
+        return "–"
+    distance = row.get("actor_alone_distance_to_fire")
+    return (
+        f"{100 * float(row['actor_alone_success_rate']):.1f} %, "
+        f"{100 * float(row['actor_alone_no_avoidable_crash_rate']):.1f} %, "
+        + (f"{float(distance):.2f}" if _finite(distance) else "–")
+    )
 
 
 def write_markdown(out: str | Path, rows: list[dict[str, Any]] | None = None) -> Path:

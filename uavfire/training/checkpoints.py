@@ -137,6 +137,10 @@ def save_state(
         "action_space_rng": model.action_space.np_random.bit_generator.state,
         "ape2_rng": model.ape2_rng.bit_generator.state,
     }
+    if getattr(model, "dagger_rng", None) is not None:  # APE2TD3's actor-flown episodes
+        state["dagger_rng"] = model.dagger_rng.bit_generator.state
+        rows = model._actor_rows
+        state["actor_rows"] = None if rows is None else [bool(row) for row in rows]
     arrays = {"torch": th.get_rng_state().numpy(), "numpy_keys": keys, "python_keys": np.array(python_keys)}
     if th.cuda.is_available() and th.cuda.is_initialized():
         arrays["cuda"] = np.stack([cuda_state.numpy() for cuda_state in th.cuda.get_rng_state_all()])
@@ -180,27 +184,43 @@ def load_state(folder: Path, model: Any, env: Any) -> dict:
         random.setstate(python_state)
     model.action_space.np_random.bit_generator.state = state["action_space_rng"]
     model.ape2_rng.bit_generator.state = state["ape2_rng"]
+    if "dagger_rng" in state and getattr(model, "dagger_rng", None) is not None:
+        model.dagger_rng.bit_generator.state = state["dagger_rng"]
+        rows = state.get("actor_rows")
+        model._actor_rows = None if rows is None else np.array(rows, dtype=bool)
+        model.family_counts = None  # the interrupted episodes restart
     return state
 
 
-def save_replay(buffer: Any, path: Path) -> None:
-    """The filled part of an SB3 ``ReplayBuffer`` as ``.npz`` (the allocation is not written)."""
+def save_replay(buffer: Any, path: Path, labels: np.ndarray | None = None) -> None:
+    """The filled part of an SB3 ``ReplayBuffer`` as ``.npz`` (the allocation is not written),
+    with ``labels`` (APE2's choice per transition, shaped as the actions) when given."""
     filled = buffer.buffer_size if buffer.full else buffer.pos
     arrays = {
         name: getattr(buffer, name)[:filled]
         for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
     }
+    if labels is not None:
+        arrays["labels"] = labels[:filled]
     with open(path, "wb") as handle:
         np.savez(handle, pos=buffer.pos, full=buffer.full, **arrays)
 
 
-def load_replay(buffer: Any, path: Path) -> None:
-    """Fill an SB3 ``ReplayBuffer`` of the same shape from :func:`save_replay`'s file."""
+def load_replay(buffer: Any, path: Path, labels: np.ndarray | None = None) -> None:
+    """Fill an SB3 ``ReplayBuffer`` of the same shape from :func:`save_replay`'s file, and
+    ``labels`` (in place) from the file's labels when given."""
     with np.load(path) as data:
         filled = len(data["actions"])
         if filled > buffer.buffer_size or data["actions"].shape[1:] != buffer.actions.shape[1:]:
             raise ValueError(f"replay file {path} does not fit the model's buffer")
+        if labels is not None and "labels" not in data.files:
+            raise ValueError(
+                f"replay file {path} holds no APE2 labels, which this run's actor_distill needs "
+                "(it was written by a run without it): resume with the config it was started with"
+            )
         for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
             getattr(buffer, name)[:filled] = data[name]
+        if labels is not None:
+            labels[:filled] = data["labels"]
         buffer.pos = int(data["pos"])
         buffer.full = bool(data["full"])

@@ -108,6 +108,17 @@ class TrainConfig:
     """Fire-directed heuristic candidates."""
     ape2_search: bool = True
     """Search candidates while no fire is known (``APE2Settings.search``)."""
+    actor_distill: float = 1.0
+    """Beyond the paper: weight β of the actor's distillation of APE2's choice (``APE2TD3``'s
+    ``distill``): the actor learns what the candidates and critics find instead of only climbing
+    Q_1, so that it flies alone.  0: TD3's actor loss (the paper's)."""
+    actor_q_weight: float = 0.0
+    """α of the distilling actor loss, TD3+BC's weight of the normalised −Q_1 term
+    (``APE2TD3``'s ``distill_q_weight``); 0: pure distillation."""
+    actor_episode_share: float = 0.5
+    """Beyond the paper: share of training episodes after the warm-up in which the actor flies
+    alone and APE2 only labels the states it reaches (DAgger; ``APE2TD3``'s
+    ``actor_episode_share``).  0: APE2 executes every step (the paper)."""
     checkpoint_every: int = 50
     """Episodes between checkpoints (one is also written at the end)."""
     validation_every: int = 100
@@ -138,6 +149,11 @@ class TrainConfig:
         for name in ("max_steps", "observe_velocity"):
             if name in self.env_overrides:
                 raise ValueError(f"set {name} through the config's own fields, not env_overrides")
+        if not self.ape2 and (self.actor_distill or self.actor_episode_share):
+            raise ValueError(
+                "actor_distill and actor_episode_share need ape2: true (APE2's choice is the target); "
+                "set both to 0 for plain TD3"
+            )
         from uavfire.dynamics import load_dynamics
         from uavfire.env import build_configs
 
@@ -200,6 +216,9 @@ RULES: dict[str, object] = {
     "ape2_sigmas": ListOf(POSITIVE, max_length=16),
     "ape2_action_scales": ListOf(Number(0.0, 1.0), max_length=16),
     "ape2_energy_coef": NON_NEGATIVE,
+    "actor_distill": Number(0.0, 1000.0),
+    "actor_q_weight": Number(0.0, 1000.0),
+    "actor_episode_share": PROBABILITY,
 }
 """The rule of every field (``uavfire.validation``); sizes are capped where a typo would
 allocate the machine away (``buffer_size``, ``net_arch``, ``batch_size``, ``num_envs``)."""
@@ -210,10 +229,13 @@ ADDED_LATER: dict[str, Any] = {
     "validation_episodes": 20,
     "validation_seed": 1_000_000,
     "ape2_search": False,
+    "actor_distill": 0.0,
+    "actor_q_weight": 0.0,
+    "actor_episode_share": 0.0,
 }
 """Fields added after the first stored configs, with the value a stored config (a run's
 ``config.yaml``, a model file's ``uavfire.json``) written before them takes: what that run
-did (no model comparison, no search candidates)."""
+did (no model comparison, no search candidates, the actor trained by TD3's loss alone)."""
 
 
 def with_legacy_fields(data: dict[str, Any]) -> dict[str, Any]:

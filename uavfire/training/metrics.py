@@ -10,8 +10,13 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
+from uavfire.agents.ape2 import FAMILIES
 from uavfire.fileio import atomic_write_text
 from uavfire.reward import TERMS
+
+SHARE_COLUMNS = tuple(f"share_{name}" for name in FAMILIES)
+"""Share of the episode's executed drone actions by APE2 candidate family (empty during the
+random warm-up and for plain TD3)."""
 
 METRIC_COLUMNS = (
     "episode",
@@ -27,13 +32,27 @@ METRIC_COLUMNS = (
     *(f"reward_{name}" for name in TERMS),
     "actor_loss",
     "critic_loss",
+    *SHARE_COLUMNS,
+    "actor_flown",
     "timesteps",
     "wall_time_s",
 )
+ADDED_COLUMNS = (*SHARE_COLUMNS, "actor_flown")
+"""Columns a ``metrics.csv`` written before them lacks (a resumed run writes them empty)."""
 
 
-def metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps: int, wall: float) -> dict:
-    """The ``metrics.csv`` row of one finished episode (an ``EpisodeSummary``)."""
+def metrics_row(
+    episode: int,
+    summary: Any,
+    losses: dict[str, float],
+    timesteps: int,
+    wall: float,
+    shares: dict[str, float] | None = None,
+    actor_flown: bool | None = None,
+) -> dict:
+    """The ``metrics.csv`` row of one finished episode (an ``EpisodeSummary``); ``shares``:
+    ``uavfire.agents.ape2.family_shares`` of its executed actions; ``actor_flown``: whether the
+    actor flew it alone (None: not an APE2 run)."""
     row = {
         "episode": episode,
         "reward": summary.reward,
@@ -52,6 +71,9 @@ def metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps:
     }
     for name in TERMS:
         row[f"reward_{name}"] = summary.reward_terms.get(name, 0.0)
+    for name in SHARE_COLUMNS:
+        row[name] = "" if shares is None else round(shares[name], 6)
+    row["actor_flown"] = "" if actor_flown is None else int(actor_flown)
     return row
 
 
@@ -64,8 +86,9 @@ def recent_rows(path: Path, count: int) -> list[dict[str, str]]:
 
 
 def _whole(row: dict) -> bool:
-    """A row with every column and an integer episode (not one torn by a kill mid-write)."""
-    if None in row or any(row.get(name) is None for name in METRIC_COLUMNS):
+    """A row with every column and an integer episode (not one torn by a kill mid-write);
+    a file written before :data:`ADDED_COLUMNS` may lack those in every row."""
+    if None in row or any(row.get(name) is None for name in METRIC_COLUMNS if name not in ADDED_COLUMNS):
         return False
     try:
         int(row["episode"])
@@ -88,7 +111,7 @@ def truncate_metrics(path: Path, episode: int) -> int:
                 elif int(row["episode"]) < episode:
                     rows.append(row)
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=METRIC_COLUMNS)
+    writer = csv.DictWriter(buffer, fieldnames=METRIC_COLUMNS, restval="")
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(path, buffer.getvalue())

@@ -51,6 +51,9 @@ def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None
             heuristics=c.ape2_heuristics,
             search=c.ape2_search,
         ),
+        distill=c.actor_distill,
+        distill_q_weight=c.actor_q_weight,
+        actor_episode_share=c.actor_episode_share,
         learning_rate=c.learning_rate,
         buffer_size=c.buffer_size if buffer_size is None else buffer_size,
         learning_starts=c.learning_starts,
@@ -204,9 +207,11 @@ def load_team_policy(
     env_overrides: dict[str, Any] | None = None,
     device: str = "cpu",
     trust_pickle: bool = False,
+    selection: str | None = None,
 ):
-    """The deterministic team policy (``uavfire.agents.policy.team_policy``) of the model at
-    ``path``, acting in an env with ``env_overrides`` (default: :func:`trained_env_overrides`).
+    """The deterministic team policy (``uavfire.agents.policy.team_policy``, with its
+    ``selection``) of the model at ``path``, acting in an env with ``env_overrides``
+    (default: :func:`trained_env_overrides`).
 
     A missing file is ``FileNotFoundError``; an unreadable one, or one that could only be
     loaded by unpickling (no ``uavfire.json``, no run folder) without ``trust_pickle``, is
@@ -234,6 +239,8 @@ def load_team_policy(
     overrides = trained_env_overrides(path) if env_overrides is None else dict(env_overrides)
     spec = read_observation_spec(path) if config is not None else None
     try:
-        return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec)
+        return team_policy(
+            model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec, selection=selection
+        )
     except ValueError as error:
         raise ValueError(f"model {str(path)!r}: {error}") from None

@@ -59,7 +59,7 @@ from uavfire.training.checkpoints import (
     save_state,
 )
 from uavfire.training.config import TrainConfig, save_yaml
-from uavfire.training.metrics import METRIC_COLUMNS, metrics_row, recent_rows, truncate_metrics
+from uavfire.training.metrics import METRIC_COLUMNS, SHARE_COLUMNS, metrics_row, recent_rows, truncate_metrics
 from uavfire.training.model_files import build_model, load_model, make_vec_env, save_model
 
 log = logging.getLogger("uavfire.train")
@@ -226,8 +226,17 @@ class Trainer:
                     episode = base + offset
                     if episode >= c.episodes:
                         break
+                    shares, flown = (None, None)
+                    if hasattr(model, "take_episode_shares"):
+                        shares, flown = model.take_episode_shares(summary.sim)
                     row = metrics_row(
-                        episode, summary, losses, model.num_timesteps, time.perf_counter() - started
+                        episode,
+                        summary,
+                        losses,
+                        model.num_timesteps,
+                        time.perf_counter() - started,
+                        shares,
+                        flown,
                     )
                     writer.writerow(row)
                     trainer._log_tensorboard(model, row)
@@ -331,6 +340,9 @@ class Trainer:
         for name in ("actor_loss", "critic_loss"):
             if not math.isnan(row[name]):
                 model.logger.record(f"losses/{name}", row[name])
+        for name in SHARE_COLUMNS:
+            if row[name] != "":
+                model.logger.record(f"selection/{name}", row[name])
         model.logger.dump(step=row["episode"])
 
     def _save_trajectory(self, episode: int, summary: Any) -> None:
@@ -355,7 +367,7 @@ class Trainer:
         shutil.rmtree(temporary, ignore_errors=True)
         temporary.mkdir()
         save_model(model, temporary / "model.zip", self.config)
-        save_replay(model.replay_buffer, temporary / "replay.npz")
+        save_replay(model.replay_buffer, temporary / "replay.npz", getattr(model, "label_actions", None))
         pending = model.gradient_steps if model.num_timesteps > model.learning_starts else 0
         save_state(temporary, model, env, episode, elapsed, pending_gradient_steps=pending)
         shutil.rmtree(final, ignore_errors=True)
@@ -383,7 +395,7 @@ class Trainer:
         if folder is None:
             raise UserError(f"no checkpoint to resume from in {self.checkpoint_dir}")
         model = load_model(folder / "model.zip", self.config, env, device=self.config.device)
-        load_replay(model.replay_buffer, folder / "replay.npz")
+        load_replay(model.replay_buffer, folder / "replay.npz", getattr(model, "label_actions", None))
         state = load_state(folder, model, env)
         self.pending_gradient_steps = int(state.get("pending_gradient_steps", 0))
         episode = int(state["episode"])
