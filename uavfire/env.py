@@ -44,7 +44,7 @@ stationary     1 if it moved less than 0.75 m                              −0.
 discovery      fires this drone is the first of the team to see            +5 each
 lateral        tangential displacement around the nearest fire / 1 m,      +0.2
                within 3 m of its surface
-optimal        1 if |d − 1 m| ≤ 0.5 m                                      +0.2
+optimal        1 if ``|d − 1 m|`` ≤ 0.5 m                                  +0.2
 collision      1 if the box touched a fire or the arena's bounds           −100
 =============  ==========================================================  ============
 

@@ -23,7 +23,7 @@ stationary   1 if it moved less than 0.75 m                                     
 discovery    number of fires it is first in the team to see                         discovery_bonus
 lateral      tangential displacement around the nearest fire / max step,          lateral_bonus
              within ``lateral_range`` of its surface
-optimal      1 if |d − d*| ≤ ``optimal_tolerance``                                  optimal_bonus
+optimal      1 if ``|d − d*|`` ≤ ``optimal_tolerance``                              optimal_bonus
 collision    1 if its box touched a fire or the arena's bounds                      −collision_penalty
 ===========  ==================================================================  ==========
 
@@ -119,7 +119,7 @@ class RewardConfig:
     """Lateral patrol pays within this distance of the nearest fire surface."""
     lateral_bonus: float = 0.2
     optimal_tolerance: float = 0.5
-    """|d − d*| within this earns the optimal-distance bonus."""
+    """``|d − d*|`` within this earns the optimal-distance bonus."""
     optimal_bonus: float = 0.2
     collision_penalty: float = 100.0
     """Terminal penalty for touching a fire or the arena's bounds (the paper gives no number).

@@ -290,6 +290,7 @@ class APE2TD3(TD3):
         when SB3's ``seed`` is given (so a seeded run is reproducible), else unseeded.
     :param lean: run gradient steps by the lean update (``uavfire.agents.lean_td3``: SB3's
         maths, about twice as fast); False, or a setup it does not cover, runs SB3's ``train()``.
+
     Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
     random actions, as SB3.
     """

@@ -1,5 +1,7 @@
 """``uavfire eval``: a checkpoint or a baseline over many deterministic episodes.
 
+::
+
     uavfire eval --scenario 5 --policy lawnmower
     uavfire eval --scenario 5 --policy random --episodes 100 --seed 7 --json runs/eval/s5_random.json
     uavfire eval --scenario 5 --checkpoint runs/s5/checkpoints/ep-01000/model.zip \\
