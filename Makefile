@@ -1,5 +1,5 @@
 # uavfire — the two commands a user types are `make train SCENARIO=5` and `make test`.
-# Both set themselves up: `.venv` is made by `make setup` on first use.
+# Both set themselves up (as does `make docs`): `.venv` is made by `make setup` on first use.
 
 PYTHON ?= python3
 VENV := .venv
@@ -12,7 +12,7 @@ OUT ?=
 ARGS ?=
 TRAIN_ARGS := --scenario $(SCENARIO) $(if $(EPISODES),--episodes $(EPISODES)) $(if $(SEED),--seed $(SEED)) $(if $(OUT),--out $(OUT)) $(ARGS)
 
-.PHONY: setup lock test lint format train bench clean
+.PHONY: setup lock test docs lint format train bench clean
 
 # CONSTRAINTS: the exact versions the kept results were made with (`make lock` rewrites it
 # from .venv); `make setup CONSTRAINTS=` installs the newest versions pyproject.toml allows.
@@ -24,7 +24,7 @@ $(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[test,ray]'
+	$(BIN)/pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e '.[test,ray,docs]'
 	touch $@
 
 setup: $(BIN)/.installed
@@ -44,6 +44,13 @@ test: setup
 	$(BIN)/ruff check uavfire tests
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
 
+# The documentation site (Sphinx + MyST + furo), warnings as errors.  autosummary writes the
+# API pages into docs/generated/ on every build; they are removed first so that a module
+# that has gone leaves no stale page behind.
+docs: setup
+	rm -rf docs/generated
+	MUJOCO_GL=egl $(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
+
 lint: setup
 	$(BIN)/ruff check uavfire tests
 
@@ -58,4 +65,4 @@ bench: setup
 	MUJOCO_GL=egl $(BIN)/uavfire bench
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache docs/_build docs/generated

@@ -1,5 +1,6 @@
 """The sweep kept in ``results/sweep``: its tables are what its evaluation files give, every
-trial keeps the record of its training, and the README shows its table as written."""
+trial keeps the record of its training, and the findings (``results/README.md``) show its
+tables as written."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from uavfire.sweep.results import write_tables
 REPO = Path(__file__).resolve().parent.parent
 KEPT = REPO / "results" / "sweep"
 TABLES = ("results.csv", "summary.csv", "results.md")
+FINDINGS = REPO / "results" / "README.md"  # the findings read from the kept sweep
 
 
 def _evaluations() -> list[Path]:
@@ -65,9 +67,9 @@ def test_every_kept_trial_delivers_a_model_saved_after_its_first_gradient_step()
         assert first < chosen, f"{run}: episode {chosen}'s model was saved before the first update ({first})"
 
 
-def test_the_readme_shows_the_kept_table_as_written():
+def test_the_findings_show_the_kept_table_as_written():
     table = (KEPT / "results.md").read_text()
-    assert table in (REPO / "README.md").read_text()
+    assert table in FINDINGS.read_text()
 
 
 def test_each_kept_reselection_is_its_validation_tables_best_and_evaluated_where_it_changed():
@@ -95,14 +97,15 @@ def test_each_kept_reselection_is_its_validation_tables_best_and_evaluated_where
             assert evaluation is not None, f"{copy}/eval.json is not the sweep's test evaluation"
 
 
-def _readme_trial_tables() -> list[tuple[int, dict[str, str]]]:
-    """(scenario, row) of each README table that lists kept trials one per row: a table headed
-    ``| configuration | success |`` under a bold line that names ``on scenario N``."""
+def _findings_trial_tables() -> list[tuple[int, dict[str, str]]]:
+    """(scenario, row) of each table of the findings that lists kept trials one per row: a
+    table headed ``| configuration | success |`` under a heading (or a bold line) that names
+    ``on scenario N``."""
     import re
 
     tables, scenario, header = [], None, None
-    for line in (REPO / "README.md").read_text().splitlines():
-        named = re.search(r"on scenario (\d)\b", line) if line.startswith("**") else None
+    for line in FINDINGS.read_text().splitlines():
+        named = re.search(r"on scenario (\d)\b", line) if line.startswith(("#", "**")) else None
         if named:
             scenario, header = int(named.group(1)), None
         elif line.startswith("| configuration | success |") and scenario is not None:
@@ -114,8 +117,8 @@ def _readme_trial_tables() -> list[tuple[int, dict[str, str]]]:
     return tables
 
 
-def test_the_readme_trial_tables_are_what_the_kept_evaluations_give():
-    """The README's per-scenario ablation tables are written by hand: each row of a kept trial
+def test_the_findings_trial_tables_are_what_the_kept_evaluations_give():
+    """The findings' per-scenario ablation tables are written by hand: each row of a kept trial
     must give that trial's success, crashes, fires, cells, distance and delivered model."""
     import csv
     import re
@@ -123,8 +126,8 @@ def test_the_readme_trial_tables_are_what_the_kept_evaluations_give():
     with open(KEPT / "results.csv", newline="") as handle:
         kept = {(int(r["scenario"]), r["config"], int(r["seed"])): r for r in csv.DictReader(handle)}
     names = {"optimal distance": "optimal"}
-    rows = _readme_trial_tables()
-    assert len(rows) >= 40, f"found {len(rows)} trial rows in the README's ablation tables"
+    rows = _findings_trial_tables()
+    assert len(rows) >= 40, f"found {len(rows)} trial rows in the ablation tables of {FINDINGS}"
     for scenario, row in rows:
         label = row["configuration"]
         trial = re.fullmatch(r"(?:without (?P<term>[a-z ]+?)|baseline)(?:,? seed (?P<seed>\d))?", label)
@@ -146,7 +149,7 @@ def test_the_readme_trial_tables_are_what_the_kept_evaluations_give():
             ("distance to fire (m)", "distance_to_fire_mean"),
             *([(fires, "fires_seen_mean")] if fires else []),
         ):
-            shown = row[column]  # compared at the precision the README prints
+            shown = row[column]  # compared at the precision the findings print
             places = len(shown.split(".")[1]) if "." in shown else 0
             assert float(shown) == round(float(record[key]), places), f"{where}: {column}"
         assert row["delivered model"] == f"episode {record['selected_episode']}", where

@@ -293,7 +293,8 @@ def test_overrides_are_checked_where_they_are_declared():
     with pytest.raises(ValueError, match=r"\(a string: YAML reads 1e-3 as text, write 1.0e-3\)"):
         RewardConfig(energy_weight="1e-3")
     assert RewardConfig(disabled_rewards=["exploration"]).disabled_rewards == ("exploration",)
-    # the README's example: num_fires applies to the layouts that read it, and is refused elsewhere
+    # the override example of docs/environment.md: num_fires applies to the layouts that read
+    # it, and is refused elsewhere
     with pytest.raises(ValueError, match=r"num_fires does nothing in scenario 2 .*line and random.*3, 4"):
         parallel_env(2, spread_probability=0.01, num_fires=3, fire_radius=0.4)
     env = FireTeamEnv(4, seed=0, num_fires=3, fire_radius=0.4)
