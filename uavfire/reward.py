@@ -95,7 +95,7 @@ class RewardConfig:
     """Subtract the running mean as well as dividing by the running std.  Off by default:
     centring makes the typical step's reward negative, so ending an episode early (a
     crash) would pay; dividing by the std alone keeps "no reward" at 0 and still puts the
-    three components on one scale.  Measured (README, "Reward normalisation"): a team
+    three components on one scale.  Measured (``docs/reward.md``, "Reward normalisation"): a team
     hovering at its spawn in scenario 6 earns −0.98 per drone-step centred, −0.001 not."""
     regeneration_rate: float = 0.01
     """Cell value regained per step: a visited cell is full again after 100 steps,

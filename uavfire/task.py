@@ -35,8 +35,8 @@ class TaskConfig:
     control_period: float = 0.4
     """Seconds per policy step (40 physics steps of 10 ms).  With the F450 plug-in's 2.5 m/s
     a full command moves 1.0 m per step and a zero command stops the drone within the next
-    step, as the paper's drones do (``tests/test_physics.py``; why: the README's "The control
-    timescale")."""
+    step, as the paper's drones do (``tests/test_physics.py``; why: ``docs/physics.md``, "The
+    control timescale")."""
     bounds: str = "geofence"
     """The arena's faces: ``"geofence"`` — the flight controller limits each drone's
     velocity setpoint so that it stops short of every face, floor and ceiling included (as an

@@ -4,7 +4,7 @@ Ray Tune trial (``uavfire sweep``, ``uavfire.cli.sweep``), then summarised over 
 - ``spec``: the grid, schedule and evaluation (``eval/sweep.yaml``), and the jobs.
 - ``jobs``: what a trial does in a worker (train or resume, then evaluate; or the baselines).
 - ``runner``: the Ray Tune driver (skip, resume, retry, lock, progress).
-- ``results``: ``results.csv``, ``summary.csv`` and the README table ``results.md``.
+- ``results``: ``results.csv``, ``summary.csv`` and ``results.md``, the table the findings show.
 - ``stats``: IQM, stratified bootstrap intervals, probability of improvement (scipy).
 
 A sweep folder ``DIR``::

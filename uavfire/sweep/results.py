@@ -1,7 +1,8 @@
 """A sweep folder's tables: ``results.csv`` (one row per finished trial), ``summary.csv``
 (per scenario and configuration: IQM over seeds, its 95 % stratified bootstrap interval
-and the probability of improvement over ``baseline``) and ``results.md`` (the README's
-results tables: ``summary.csv`` beside the baselines' JSON, then one line per trial).
+and the probability of improvement over ``baseline``) and ``results.md`` (the results
+tables that ``results/README.md`` shows: ``summary.csv`` beside the baselines' JSON, then
+one line per trial).
 
 Every trial's evaluation JSON (``DIR/evals/sN/CONFIG/seedS.json``) is the source: the
 tables are rebuilt from them each time, atomically.
@@ -211,7 +212,7 @@ def read_baselines(out: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
     return found
 
 
-# ---------------------------------------------------------------- the README table
+# ---------------------------------------------------------------- the findings' table
 def _interval(row: dict[str, Any], metric: str, scale: float, digits: int, unit: str = "") -> str:
     centre = row[f"{metric}_iqm"]
     if math.isnan(centre):
@@ -224,7 +225,7 @@ def _interval(row: dict[str, Any], metric: str, scale: float, digits: int, unit:
 
 
 def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str, dict[str, Any]]]) -> str:
-    """The README's results table: per scenario and configuration the IQM over seeds with
+    """The findings' results table: per scenario and configuration the IQM over seeds with
     its 95 % CI in brackets, the probability of improvement over ``baseline``, the best
     heuristic baseline (by success, then cells viewed) and, where the sweep measured it, the
     untrained network (``uavfire.baselines.UNTRAINED``)."""
