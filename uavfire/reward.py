@@ -23,7 +23,7 @@ stationary   1 if it moved less than 0.75 m                                     
 discovery    number of fires it is first in the team to see                         discovery_bonus
 lateral      tangential displacement around the nearest fire / max step,          lateral_bonus
              within ``lateral_range`` of its surface
-optimal      1 if |d − d*| ≤ ``optimal_tolerance``                                  optimal_bonus
+optimal      1 if ``|d − d*|`` ≤ ``optimal_tolerance``                              optimal_bonus
 collision    1 if its box touched a fire or the arena's bounds                      −collision_penalty
 ===========  ==================================================================  ==========
 
@@ -95,7 +95,7 @@ class RewardConfig:
     """Subtract the running mean as well as dividing by the running std.  Off by default:
     centring makes the typical step's reward negative, so ending an episode early (a
     crash) would pay; dividing by the std alone keeps "no reward" at 0 and still puts the
-    three components on one scale.  Measured (README, "Reward normalisation"): a team
+    three components on one scale.  Measured (``docs/reward.md``, "Reward normalisation"): a team
     hovering at its spawn in scenario 6 earns −0.98 per drone-step centred, −0.001 not."""
     regeneration_rate: float = 0.01
     """Cell value regained per step: a visited cell is full again after 100 steps,
@@ -119,7 +119,7 @@ class RewardConfig:
     """Lateral patrol pays within this distance of the nearest fire surface."""
     lateral_bonus: float = 0.2
     optimal_tolerance: float = 0.5
-    """|d − d*| within this earns the optimal-distance bonus."""
+    """``|d − d*|`` within this earns the optimal-distance bonus."""
     optimal_bonus: float = 0.2
     collision_penalty: float = 100.0
     """Terminal penalty for touching a fire or the arena's bounds (the paper gives no number).

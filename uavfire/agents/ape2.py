@@ -348,6 +348,7 @@ class APE2TD3(TD3):
         critics learn what the actor's own actions lead to.
     :param dagger_seed: seed of the generator of those draws; default ``seed + 2`` when SB3's
         ``seed`` is given.
+
     Everything else is SB3 ``TD3``'s.  ``learning_starts`` transitions (rows) are uniform
     random actions, as SB3.
     """
