@@ -4,13 +4,19 @@ and ``--selection`` on a trained model."""
 
 from __future__ import annotations
 
+import csv
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch as th
+import yaml
 
 from uavfire.agents import APE2TD3, FireTeamVecEnv
 from uavfire.agents.ape2 import FAMILIES, APE2Settings, family_shares
 from uavfire.agents.lean_td3 import LeanUpdate, lean_train
+from uavfire.cli import main
 
 TINY = {"net_arch": [16, 16]}
 
@@ -112,3 +118,83 @@ def test_distill_needs_ape2_and_a_share_in_range():
         make_model(exploration="gaussian", distill=1.0)
     with pytest.raises(ValueError, match=r"actor_episode_share must be in \[0, 1\]"):
         make_model(actor_episode_share=1.5)
+
+
+# ----------------------------------------------------------------- a trained tiny model
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory) -> Path:
+    """A model of a 6-episode scenario-6 run (short episodes, tiny nets)."""
+    tmp_path = tmp_path_factory.mktemp("pilot")
+    config = tmp_path / "tiny.yaml"
+    config.write_text(
+        yaml.safe_dump({"net_arch": [16, 16], "batch_size": 32, "buffer_size": 5000, "validation_every": 0})
+    )
+    argv = ["train", "--scenario", "6", "--episodes", "6", "--max-steps", "15", "--learning-starts", "40"]
+    assert main([*argv, "--no-video", "--config", str(config), "--out", str(tmp_path / "run")]) == 0
+    return tmp_path / "run" / "models" / "ep-00006.zip"
+
+
+def _eval(model: Path, out: Path, *extra: str) -> dict:
+    argv = ["eval", "--scenario", "6", "--checkpoint", str(model), "--episodes", "4", "--seed", "9"]
+    assert main([*argv, "--max-steps", "40", "--json", str(out), *extra]) == 0
+    return json.loads(out.read_text())
+
+
+def test_selection_actor_and_ape2_both_run_and_differ(tiny_model: Path, tmp_path: Path):
+    actor = _eval(tiny_model, tmp_path / "actor.json", "--selection", "actor")
+    ape2 = _eval(tiny_model, tmp_path / "ape2.json", "--selection", "ape2")
+    default = _eval(tiny_model, tmp_path / "default.json")
+    assert actor["selection"] == "actor" and "candidate_shares" not in actor
+    assert ape2["selection"] == "ape2" and sum(ape2["candidate_shares"].values()) == pytest.approx(1.0)
+    assert {**default, "policy": "x"} == {**ape2, "policy": "x"}  # APE2 is an APE2 model's default
+    keys = ("distance_to_fire", "cells_viewed", "episode_length")
+    assert [actor[key] for key in keys] != [ape2[key] for key in keys]
+    paper = _eval(tiny_model, tmp_path / "paper.json", "--selection", "ape2-paper")
+    assert paper["candidate_shares"]["share_heuristic"] == paper["candidate_shares"]["share_search"] == 0.0
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--selection", "best"], "argument --selection: invalid choice: 'best'"),
+        (
+            ["--policy", "orbit", "--selection", "actor"],
+            "--selection goes with --checkpoint or --policy untrained",
+        ),
+    ],
+)
+def test_bad_selection_is_one_line(extra: list[str], message: str, capsys):
+    assert main(["eval", "--scenario", "6", "--episodes", "1", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_render_flies_the_selection(tiny_model: Path, tmp_path: Path):
+    out = tmp_path / "actor.mp4"
+    argv = ["render", "--scenario", "6", "--checkpoint", str(tiny_model), "--selection", "actor"]
+    assert main([*argv, "--steps", "3", "--width", "64", "--height", "48", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+
+
+def test_a_plain_td3_model_has_no_ape2_selection(tiny_model: Path):
+    from uavfire.agents.policy import team_policy
+
+    model = make_model(exploration="gaussian")
+    with pytest.raises(ValueError, match="needs a model trained with APE2"):
+        team_policy(model, 6, selection="ape2")
+    assert team_policy(model, 6).selection == "actor"
+
+
+@pytest.mark.parametrize("policy", ["checkpoint", "orbit"])
+def test_workers_split_episodes_with_the_same_numbers(tiny_model: Path, tmp_path: Path, policy: str):
+    source = ["--checkpoint", str(tiny_model)] if policy == "checkpoint" else ["--policy", "orbit"]
+    results = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        argv = ["eval", "--scenario", "6", *source, "--episodes", "5", "--seed", "3", "--max-steps", "30"]
+        assert main([*argv, "--workers", workers, "--json", f"{out}.json", "--csv", f"{out}.csv"]) == 0
+        with open(f"{out}.csv", newline="") as handle:
+            # the reward column is normalised by a running normaliser that carries across episodes
+            rows = [{k: v for k, v in row.items() if k != "reward"} for row in csv.DictReader(handle)]
+        results.append((Path(f"{out}.json").read_text(), rows))
+    assert results[0] == results[1]

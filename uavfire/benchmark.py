@@ -24,7 +24,10 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
   gradient step per team step (env, action selection — Gaussian noise, or APE2's candidates —
   and the update); ``ape2_learn_time_over_td3`` their time ratio;
 - ``render_fps``: 640 × 480 frames of ``uavfire.viz.SceneRenderer`` (off-screen, the GL backend
-  that ``uavfire.viz.glbackend`` picks: EGL where it loads).
+  that ``uavfire.viz.glbackend`` picks: EGL where it loads);
+- ``eval_workers_speedup``: wall time of ``uavfire eval`` (``evaluate_in_workers``, the orbit
+  baseline) with 1 worker over 2, start-up of the worker processes included;
+  ``eval_workers_identical``: 1.0 when both summaries are the same.
 
 ``scaling``: env step time for 1, 2, 4, 8, 16 drones (the bench scenario), 1, 8, 32 fires
 (scenario 3, the line of fires, 2 drones) and K = 1, 2, 4, 8 simulators (``FireTeamVecEnv``,
@@ -85,6 +88,7 @@ REQUIRED_KEYS = (
     "learn_steps_per_s_ape2",
     "ape2_learn_time_over_td3",
     "render_fps",
+    "eval_workers_speedup",
 )
 DYNAMICS_KEYS = ("env_steps_per_s", "hover_drift_m", "step_length_m", "stopping_distance_m")
 HOVER_STEPS = 50
@@ -127,6 +131,7 @@ class BenchSizes:
     repeats: int = 5
     frames: int = 60
     peer_ms: int = 500
+    eval_episodes: int = 40
 
     def __post_init__(self) -> None:
         check_fields(self, {name: Integer(1) for name in asdict(self)})
@@ -144,6 +149,7 @@ QUICK = BenchSizes(
     repeats=3,
     frames=10,
     peer_ms=200,
+    eval_episodes=8,
 )
 
 
@@ -407,6 +413,34 @@ def measure_learner(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
 
 
 # ---------------------------------------------------------------------------- render
+EVAL_WORKERS = 2
+EVAL_STEPS = 100
+"""Episode length of the evaluation section (the orbit baseline, which never crashes)."""
+
+
+def measure_eval_workers(scenario: int, sizes: BenchSizes) -> dict[str, float]:
+    """``uavfire eval --workers 2`` against ``--workers 1``, the orbit baseline over
+    ``eval_episodes`` episodes of :data:`EVAL_STEPS` steps: the wall-time ratio (process
+    start-up included, as a user pays it) and whether the summaries are identical."""
+    from functools import partial
+
+    from uavfire.evaluation import baseline_source, evaluate_in_workers
+
+    build = partial(baseline_source, "orbit", {"max_steps": EVAL_STEPS})
+    seconds, summaries = [], []
+    for workers in (1, EVAL_WORKERS):
+        started = time.perf_counter()
+        summary, _ = evaluate_in_workers(
+            scenario, build, workers=workers, episodes=sizes.eval_episodes, progress=False
+        )
+        seconds.append(time.perf_counter() - started)
+        summaries.append(summary)
+    return {
+        "eval_workers_speedup": seconds[0] / seconds[1],
+        "eval_workers_identical": float(summaries[0] == summaries[1]),
+    }
+
+
 def measure_render(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     """Frames/s of the off-screen renderer at 640 × 480 (the env steps between frames)."""
     from uavfire.viz.render import SceneRenderer
@@ -679,6 +713,7 @@ def run_bench(
         ("physics and env", lambda: measure_physics_and_env(scenario, sizes)),
         ("learner", lambda: measure_learner(scenario, sizes, threads)),
         ("render", lambda: measure_render(scenario, sizes)),
+        ("evaluation workers", lambda: measure_eval_workers(scenario, sizes)),
         ("scaling", lambda: {"scaling": measure_scaling(scenario, sizes)}),
         ("dynamics", lambda: {"dynamics": measure_dynamics(scenario, sizes)}),
     ]

@@ -77,6 +77,12 @@ def checkpoint_policy(
     return _always(team), overrides
 
 
+def baseline_source(name: str, overrides: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """A baseline as :func:`evaluate_in_workers`'s ``build`` gives it: (its name, the env
+    overrides)."""
+    return name, dict(overrides)
+
+
 def _always(team: Callable) -> Callable:
     """A policy factory for :func:`evaluate` that gives ``team`` whatever the env and seed."""
 
@@ -165,7 +171,128 @@ def evaluate(
     return summary, rows
 
 
-def _run_episodes(env, team: Callable, episodes: int, seed: int, progress: bool) -> list[dict[str, Any]]:
+def default_workers(episodes: int) -> int:
+    """``uavfire eval``'s default worker count: the cores this process may use, at most one
+    per :data:`EPISODES_PER_WORKER` episodes."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, episodes // EPISODES_PER_WORKER))
+
+
+EPISODES_PER_WORKER = 20
+"""Fewest episodes worth a worker process of their own (a worker loads the policy anew)."""
+SERIAL_BASELINES = frozenset({"random"})
+"""Baselines whose draws run on across episodes (one generator seeded once): they run in
+one process, so that their numbers do not depend on the worker count."""
+
+
+def evaluate_in_workers(
+    scenario: int,
+    build: Callable[[], tuple[str | Callable, dict[str, Any]]],
+    *,
+    workers: int,
+    episodes: int = 500,
+    seed: int = 0,
+    num_drones: int = 2,
+    progress: bool = True,
+    label: str | None = None,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """:func:`evaluate` of the policy ``build()`` gives (a baseline name or a policy factory,
+    and the env overrides), its episodes split over ``workers`` processes: each builds the
+    policy once and runs contiguous blocks of episodes with the same per-episode seeds, so
+    the summary and rows are those of ``workers=1`` (which runs here, in this process).
+    ``build`` must pickle (a module-level function, or a ``functools.partial`` of one)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int of at least 1, got {workers!r}")
+    policy, overrides = build()
+    if workers == 1 or episodes < 2 or (isinstance(policy, str) and policy in SERIAL_BASELINES):
+        return evaluate(
+            scenario,
+            policy,
+            episodes=episodes,
+            seed=seed,
+            num_drones=num_drones,
+            overrides=overrides,
+            progress=progress,
+            label=label,
+        )
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import numpy as np
+    from tqdm import tqdm
+
+    if label is None:
+        label = policy if isinstance(policy, str) else getattr(policy, "__name__", "policy")
+    workers = min(workers, episodes)
+    block = max(1, min(EPISODES_PER_WORKER // 2, -(-episodes // workers)))
+    starts = list(range(0, episodes, block))
+    rows: list[dict[str, Any]] = []
+    counts = None
+    bar = tqdm(total=episodes, unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    context = multiprocessing.get_context("spawn")  # torch's thread pools do not survive a fork
+    try:
+        with ProcessPoolExecutor(
+            workers,
+            mp_context=context,
+            initializer=_start_worker,
+            initargs=(scenario, build, num_drones, seed),
+        ) as pool:
+            futures = [pool.submit(_worker_block, start, min(start + block, episodes)) for start in starts]
+            for future in futures:
+                block_rows, block_counts, selection = future.result()
+                rows.extend(block_rows)
+                if block_counts is not None:
+                    counts = block_counts if counts is None else counts + block_counts
+                bar.update(len(block_rows))
+    finally:
+        bar.close()
+    summary = summarize(rows, scenario=scenario, policy=label, seed=seed)
+    if selection is not None:
+        summary["selection"] = selection
+        if counts is not None:
+            from uavfire.agents.ape2 import family_shares
+
+            summary["candidate_shares"] = family_shares(np.asarray(counts))
+    return summary, rows
+
+
+_WORKER: dict[str, Any] = {}
+"""A worker process's env and team policy (:func:`_start_worker`)."""
+
+
+def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) -> None:
+    from uavfire.env import FireTeamEnv
+
+    policy, overrides = build()
+    env_overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(overrides or {})}
+    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **env_overrides)
+    if isinstance(policy, str):
+        from uavfire.baselines import make_baseline
+
+        team = make_baseline(policy, env, seed=seed)
+    else:
+        team = policy(env, seed)
+    _WORKER.update(env=env, team=team, seed=seed)
+
+
+def _worker_block(start: int, stop: int) -> tuple[list[dict[str, Any]], Any, str | None]:
+    """Episodes ``start``..``stop`` − 1 in this worker: their rows, the candidate-family
+    counts of their executed actions (None unless under APE2 selection) and the selection."""
+    from uavfire.agents.policy import TeamPolicy
+
+    team = _WORKER["team"]
+    trained = isinstance(team, TeamPolicy)
+    before = team.family_counts() if trained else None
+    rows = _run_episodes(_WORKER["env"], team, range(start, stop), _WORKER["seed"], False)
+    counts = None if before is None else team.family_counts() - before
+    return rows, counts, team.selection if trained else None
+
+
+def _run_episodes(
+    env, team: Callable, episodes: int | range, seed: int, progress: bool
+) -> list[dict[str, Any]]:
     import numpy as np
     from tqdm import tqdm
 
@@ -173,9 +300,10 @@ def _run_episodes(env, team: Callable, episodes: int, seed: int, progress: bool)
 
     rows: list[dict[str, Any]] = []
     successes = 0
-    bar = tqdm(total=episodes, unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    episodes = range(episodes) if isinstance(episodes, int) else episodes
+    bar = tqdm(total=len(episodes), unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
     try:
-        for episode in range(episodes):
+        for done, episode in enumerate(episodes):
             episode_seed = seed + episode
             obs, infos = env.reset(seed=episode_seed)
             if callable(getattr(team, "reset", None)):
@@ -211,7 +339,7 @@ def _run_episodes(env, team: Callable, episodes: int, seed: int, progress: bool)
                     "reward": reward,
                 }
             )
-            bar.set_postfix(success=f"{successes / (episode + 1):.2f}", refresh=False)
+            bar.set_postfix(success=f"{successes / (done + 1):.2f}", refresh=False)
             bar.update(1)
     finally:
         bar.close()

@@ -395,7 +395,6 @@ class APE2TD3(TD3):
         (only with ``distill``)."""
         self._pending_labels: np.ndarray | None = None
         self._actor_rows: np.ndarray | None = None
-        self._finished_flown: np.ndarray | None = None
         self.family_counts: np.ndarray | None = None
         """(rows, 5) executed actions per candidate family in each row's current episode."""
         self.candidate_scorer = candidate_scorer
@@ -435,7 +434,6 @@ class APE2TD3(TD3):
             "label_actions",
             "_pending_labels",
             "_actor_rows",
-            "_finished_flown",
             "family_counts",
         ]
 
@@ -506,9 +504,8 @@ class APE2TD3(TD3):
         counts = self._family_counts(self.n_envs)
         shares = family_shares(counts[rows].sum(axis=0))
         counts[rows] = 0
-        finished = self._finished_flown
-        flown = finished is not None and sim < len(finished) and bool(finished[sim])
-        return shares, flown and shares is not None
+        # SB3 calls the callback before _store_transition, which draws the next episode's mode
+        return shares, shares is not None and bool(self._actor_flown(self.n_envs)[rows].all())
 
     def _previous(self, n_envs: int) -> np.ndarray:
         if self._previous_actions is None or len(self._previous_actions) != n_envs:
@@ -534,10 +531,7 @@ class APE2TD3(TD3):
         if self.actor_episode_share and done.any():
             drones = self._drones_per_sim()
             flown = self._actor_flown(len(dones)).reshape(-1, drones)
-            if self._finished_flown is None or len(self._finished_flown) != len(flown):
-                self._finished_flown = np.zeros(len(flown), dtype=bool)
             for sim in np.flatnonzero(done.reshape(-1, drones).any(axis=1)):
-                self._finished_flown[sim] = flown[sim].all()
                 flown[sim] = self.dagger_rng.random() < self.actor_episode_share
 
     # ------------------------------------------------------------ losses

@@ -68,6 +68,19 @@ def untrained_from_args(
     initialised network (``uavfire.evaluation.untrained_policy``) for ``--scenario`` and
     ``--num-drones``.  A recipe of another scenario is a ``UserError``."""
     from uavfire.evaluation import untrained_label, untrained_policy
+
+    config = untrained_config(args)
+    try:
+        factory, overrides = untrained_policy(config, max_steps=max_steps, selection=args.selection)
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    return factory, overrides, untrained_label(config)
+
+
+def untrained_config(args: argparse.Namespace) -> Any:
+    """The ``TrainConfig`` whose initialised network ``--policy untrained`` flies: ``--recipe``
+    (or the defaults) for ``--scenario`` and ``--num-drones``.  A recipe of another scenario
+    is a ``UserError``."""
     from uavfire.training.config import from_mapping, load_yaml
 
     team = {"scenario": args.scenario, "num_drones": args.num_drones}
@@ -83,8 +96,4 @@ def untrained_from_args(
             config = from_mapping({"num_drones": args.num_drones}, recipe)
         except ValueError as error:
             raise UserError(str(error)) from None
-    try:
-        factory, overrides = untrained_policy(config, max_steps=max_steps, selection=args.selection)
-    except ValueError as error:
-        raise UserError(str(error)) from None
-    return factory, overrides, untrained_label(config)
+    return config

@@ -23,13 +23,28 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from uavfire.baselines import UNTRAINED
-from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
+from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_config
 from uavfire.errors import UserError
-from uavfire.evaluation import checkpoint_policy, evaluate, format_table, write_csv, write_json
+from uavfire.evaluation import (
+    EPISODES_PER_WORKER,
+    baseline_source,
+    checkpoint_policy,
+    default_workers,
+    evaluate,
+    evaluate_in_workers,
+    format_table,
+    untrained_label,
+    untrained_policy,
+    write_csv,
+    write_json,
+)
+
+MAX_WORKERS = 64
 
 __all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
 
@@ -41,6 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
     parser.add_argument(
         "--max-steps", type=int, default=None, help="control steps per episode (default: the env's, 300)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes the episodes are split over, with the same per-episode seeds (the numbers "
+        f"do not depend on it; the random baseline runs in one); default: the cores, at most one "
+        f"per {EPISODES_PER_WORKER} episodes",
     )
     parser.add_argument("--json", type=Path, help="write the summary to this JSON file")
     parser.add_argument("--csv", type=Path, help="write one row per episode to this CSV file")
@@ -70,10 +93,14 @@ def run(args: argparse.Namespace) -> int:
     if args.max_steps is not None:
         overrides["max_steps"] = args.max_steps
 
-    policy: str | Callable
+    workers = default_workers(args.episodes) if args.workers is None else args.workers
+    if not 1 <= workers <= MAX_WORKERS:
+        raise UserError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
+    build: Callable
     if args.checkpoint is not None:
         check_checkpoint_scenario(args.checkpoint, args.scenario)
-        policy, overrides = checkpoint_policy(
+        build = partial(
+            checkpoint_policy,
             args.checkpoint,
             args.scenario,
             num_drones=args.num_drones,
@@ -83,17 +110,20 @@ def run(args: argparse.Namespace) -> int:
         )
         label = str(args.checkpoint)
     elif args.policy == UNTRAINED:
-        policy, overrides, label = untrained_from_args(args, max_steps=args.max_steps)
+        config = untrained_config(args)
+        build = partial(untrained_policy, config, max_steps=args.max_steps, selection=args.selection)
+        label = untrained_label(config)
     else:
-        policy = label = args.policy
+        build = partial(baseline_source, args.policy, overrides)
+        label = args.policy
 
-    summary, rows = evaluate(
+    summary, rows = evaluate_in_workers(
         args.scenario,
-        policy,
+        build,
+        workers=workers,
         episodes=args.episodes,
         seed=args.seed,
         num_drones=args.num_drones,
-        overrides=overrides,
         label=label,
     )
     print(format_table(summary))

@@ -52,7 +52,7 @@ def metrics_row(
 ) -> dict:
     """The ``metrics.csv`` row of one finished episode (an ``EpisodeSummary``); ``shares``:
     ``uavfire.agents.ape2.family_shares`` of its executed actions; ``actor_flown``: whether the
-    actor flew it alone (None: not an APE2 run)."""
+    actor flew it alone (None: not an APE2 run; empty too where ``shares`` is, in the warm-up)."""
     row = {
         "episode": episode,
         "reward": summary.reward,
@@ -73,7 +73,7 @@ def metrics_row(
         row[f"reward_{name}"] = summary.reward_terms.get(name, 0.0)
     for name in SHARE_COLUMNS:
         row[name] = "" if shares is None else round(shares[name], 6)
-    row["actor_flown"] = "" if actor_flown is None else int(actor_flown)
+    row["actor_flown"] = "" if actor_flown is None or shares is None else int(actor_flown)
     return row
 
 
