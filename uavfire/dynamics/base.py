@@ -119,6 +119,32 @@ class DroneDynamics(abc.ABC):
         down = np.minimum(self.stopping_speed(room_low, braking), gain * room_low)
         return np.minimum(np.maximum(setpoints, -down), up)
 
+    # The rest of the geofence law, inside the quadrotor cascade (``uavfire/dynamics/cascade.py``,
+    # the same in ``QuadrotorDynamics``'s scalar path); it acts only with a fence:
+    #: The guard brakes on the measured state: where the velocity toward a face, after
+    #: ``GUARD_LAG`` s of reaction, needs more than ``guard_acceleration`` to stop at the fence
+    #: line, that axis commands at least the deceleration it needs (up to the tilt or vertical
+    #: limit), keeps it within the tilt before the other horizontal axis, and the vertical
+    #: integral may not push toward that face.
+    GUARD_LAG = 0.25
+    GUARD_FRACTION = 0.7
+    #: Metres above the fence's floor line over which the desired tilt narrows, whatever the
+    #: vertical command, from the tilt limit down to ``FLOOR_TILT_DEG`` at the line: a
+    #: swinging attitude costs lift.
+    FLOOR_BAND = 2.0
+    FLOOR_TILT_DEG = 20.0
+    #: The mixer keeps roll and pitch before yaw, and the collective rises (up to this share
+    #: of the weight) until the roll and pitch torque fits between the rotors' limits: at a
+    #: near-zero collective the desaturating mixer has no torque left and a drone whose
+    #: attitude swings through a reversal tumbles.  Acts only where a rotor saturates.
+    MIN_COLLECTIVE = 0.7
+
+    @property
+    def guard_acceleration(self) -> np.ndarray:
+        """(3,) m/s² along x, y and z that the guard's stopping distance assumes."""
+        h, v = self.max_horizontal_acceleration, self.max_vertical_acceleration
+        return self.GUARD_FRACTION * np.array([h, h, v])
+
     @property
     def top_speed(self) -> np.ndarray:
         """(3,) speed (m/s) a full command asks for along x, y and z."""

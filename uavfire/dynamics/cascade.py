@@ -34,7 +34,11 @@ CONST_COLUMNS = C_ROTOR_WRENCH + 24
 G_GRAVITY, G_KV, G_TILT, G_AZ, G_KATT, G_RATE_CLIP, G_KRATE, G_DRAG, G_KI, G_INTEGRAL = range(10)
 G_DT, G_LAG_ALPHA, G_WIND, G_GUST_DECAY, G_GUST_DRIVE, G_ROTOR_RADIUS = 10, 11, 12, 15, 16, 17
 G_FENCE_GAIN, G_FENCE_LAG, G_BRAKING = 18, 19, 20
-GAIN_COUNT = G_BRAKING + 3
+# The fence's guard (``DroneDynamics`` GUARD_*): reaction lag, the deceleration it plans with
+# per axis, the floor band with the tilt (its tangent) allowed at its bottom, and the
+# collective's floor (share of the weight) for the roll-and-pitch-first mixer.
+G_GUARD_LAG, G_GUARD_ACCEL, G_FLOOR_BAND, G_FLOOR_TAN, G_MIN_COLLECTIVE = 23, 24, 27, 28, 29
+GAIN_COUNT = G_MIN_COLLECTIVE + 1
 # Columns of ``state`` (float64, one row per drone): the controller's memory.
 S_INTEGRAL, S_ROTOR, S_GUST = 0, 1, 5
 STATE_COLUMNS = S_GUST + 3
@@ -111,22 +115,63 @@ def control_step(
             xfrc[k, body, 2] = dz
 
         sx, sy, sz = setpoints[i, 0], setpoints[i, 1], setpoints[i, 2]
+        bx = by = bz = 0.0
+        height = band = gains[G_FLOOR_BAND]
+        tilt_cap = tilt_limit
         if fence_on:
             # DroneDynamics.fence: toward a face, the speed the drone can still brake from
             # (d = v·τ + v²/2a) and, close in, a position loop of half the velocity gain.
             lag = gains[G_FENCE_LAG]
             gain = gains[G_FENCE_GAIN]
-            sx = _fenced(sx, qpos[k, a], fence[0, 0], fence[1, 0], gains[G_BRAKING], lag, gain)
-            sy = _fenced(sy, qpos[k, a + 1], fence[0, 1], fence[1, 1], gains[G_BRAKING + 1], lag, gain)
-            sz = _fenced(sz, qpos[k, a + 2], fence[0, 2], fence[1, 2], gains[G_BRAKING + 2], lag, gain)
+            px, py, pz = qpos[k, a], qpos[k, a + 1], qpos[k, a + 2]
+            sx = _fenced(sx, px, fence[0, 0], fence[1, 0], gains[G_BRAKING], lag, gain)
+            sy = _fenced(sy, py, fence[0, 1], fence[1, 1], gains[G_BRAKING + 1], lag, gain)
+            sz = _fenced(sz, pz, fence[0, 2], fence[1, 2], gains[G_BRAKING + 2], lag, gain)
+            # The guard (DroneDynamics.GUARD_LAG): brake harder where the measured velocity
+            # would carry the drone past the fence line.
+            lag = gains[G_GUARD_LAG]
+            bx = _guard(px, vx, fence[0, 0], fence[1, 0], gains[G_GUARD_ACCEL], tilt_limit, lag)
+            by = _guard(py, vy, fence[0, 1], fence[1, 1], gains[G_GUARD_ACCEL + 1], tilt_limit, lag)
+            bz = _guard(pz, vz, fence[0, 2], fence[1, 2], gains[G_GUARD_ACCEL + 2], az_limit, lag)
+            height = pz - fence[0, 2]
         integral = state[i, S_INTEGRAL] + ki * (sz - vz) * dt
         integral = min(max(integral, -integral_limit), integral_limit)
+        if bz != 0.0 and bz * integral < 0.0:
+            integral = 0.0  # anti-windup: the integral never pushes toward the face braked from
         state[i, S_INTEGRAL] = integral
         ax, ay, az = kv * (sx - vx), kv * (sy - vy), kv * (sz - vz) + integral
-        horizontal = math.hypot(ax, ay)
-        if horizontal > tilt_limit:
-            ax, ay = ax * tilt_limit / horizontal, ay * tilt_limit / horizontal
+        if bz > 0.0:
+            az = max(az, bz)
+        elif bz < 0.0:
+            az = min(az, bz)
         az = min(max(az, -az_limit), az_limit)
+        if height < band:
+            # Near the floor the desired tilt narrows toward the floor's bound, whatever az
+            # is: a swinging attitude costs lift, and there is no height left to lose.
+            tan_tilt = gains[G_FLOOR_TAN] + (tilt_limit / g - gains[G_FLOOR_TAN]) * max(height, 0.0) / band
+            tilt_cap = min(tilt_limit, tan_tilt * (g + az))
+        if bx != 0.0 or by != 0.0:
+            # A braking axis commands at least the guard's deceleration and keeps it within
+            # the tilt; the other axis gets what the tilt leaves.
+            if bx > 0.0:
+                ax = max(ax, min(bx, tilt_cap))
+            elif bx < 0.0:
+                ax = min(ax, max(bx, -tilt_cap))
+            if by > 0.0:
+                ay = max(ay, min(by, tilt_cap))
+            elif by < 0.0:
+                ay = min(ay, max(by, -tilt_cap))
+            if by == 0.0:
+                ax = min(max(ax, -tilt_cap), tilt_cap)
+                spare = math.sqrt(tilt_cap * tilt_cap - ax * ax)
+                ay = min(max(ay, -spare), spare)
+            elif bx == 0.0:
+                ay = min(max(ay, -tilt_cap), tilt_cap)
+                spare = math.sqrt(tilt_cap * tilt_cap - ay * ay)
+                ax = min(max(ax, -spare), spare)
+        horizontal = math.hypot(ax, ay)
+        if horizontal > tilt_cap:
+            ax, ay = ax * tilt_cap / horizontal, ay * tilt_cap / horizontal
         m = const[i, C_MASS]
         fx, fy, fz = m * ax - dx, m * ay - dy, m * (az + g) - dz
         cap = const[i, C_CAP]
@@ -166,6 +211,17 @@ def control_step(
         ty = j10 * ex + j11 * ey + j12 * ez + wz * hx - wx * hz
         tz = j20 * ex + j21 * ey + j22 * ez + wx * hy - wy * hx
 
+        if fence_on:
+            # Under the fence the collective rises, up to MIN_COLLECTIVE of the weight, until every
+            # rotor can give its share of the roll and pitch torque: at a near-zero collective
+            # the desaturating mixer has no torque left, and a swinging drone tumbles.
+            floor_thrust = 0.0
+            for r in range(4):
+                row = C_MIXER + 4 * r
+                torque = const[i, row + 1] * tx + const[i, row + 2] * ty
+                floor_thrust = max(floor_thrust, (const[i, C_LOW + r] - torque) / const[i, row])
+            thrust = max(thrust, min(floor_thrust, gains[G_MIN_COLLECTIVE] * m * g))
+
         # Mixer, collective first: the torque part is scaled down where a rotor would leave
         # its range (the scale is shared, so the commands are written in a second pass).
         scale = 1.0
@@ -176,7 +232,9 @@ def control_step(
             lo = const[i, C_LOW + r]
             hi = const[i, C_HIGH + r]
             base = min(max(const[i, row] * thrust, lo), hi)
-            torque = const[i, row + 1] * tx + const[i, row + 2] * ty + const[i, row + 3] * tz
+            torque = const[i, row + 1] * tx + const[i, row + 2] * ty
+            if not fence_on:
+                torque += const[i, row + 3] * tz
             if base + scale * torque > hi:
                 scale = (hi - base) / torque
             elif base + scale * torque < lo:
@@ -193,6 +251,23 @@ def control_step(
         c1 = base1 + scale * torque1
         c2 = base2 + scale * torque2
         c3 = base3 + scale * torque3
+        if fence_on:
+            # Under the fence roll and pitch come first; yaw gets what the rotors' ranges leave.
+            yaw_scale = 1.0
+            for r in range(4):
+                row = C_MIXER + 4 * r
+                lo = const[i, C_LOW + r]
+                hi = const[i, C_HIGH + r]
+                command = c0 if r == 0 else c1 if r == 1 else c2 if r == 2 else c3
+                torque = const[i, row + 3] * tz
+                if command + yaw_scale * torque > hi:
+                    yaw_scale = max((hi - command) / torque, 0.0)
+                elif command + yaw_scale * torque < lo:
+                    yaw_scale = max((lo - command) / torque, 0.0)
+            c0 += yaw_scale * const[i, C_MIXER + 3] * tz
+            c1 += yaw_scale * const[i, C_MIXER + 7] * tz
+            c2 += yaw_scale * const[i, C_MIXER + 11] * tz
+            c3 += yaw_scale * const[i, C_MIXER + 15] * tz
         if lag_on:
             state[i, S_ROTOR] += alpha * (c0 - state[i, S_ROTOR])
             state[i, S_ROTOR + 1] += alpha * (c1 - state[i, S_ROTOR + 1])
@@ -240,6 +315,31 @@ def _fenced(setpoint, position, low, high, braking, lag, gain):
     return min(max(setpoint, -down), up)
 
 
+GUARD_SLACK = 0.02
+"""m: the guard reads a room below this (the drone is at or past the fence line) as this much,
+so that a slow drone there is left to the fence's setpoint cap instead of a full kick."""
+
+
+def _guard(position, velocity, low, high, deceleration, limit, lag):
+    """One axis of the fence's guard (``DroneDynamics.GUARD_LAG``): the signed acceleration
+    (m/s²) the axis must at least command, or 0 where the guard is off.  The room left after
+    ``lag`` s at the measured ``velocity`` toward a face must stop it at ``deceleration``; where
+    it cannot, the guard asks for v² / 2·room, at most ``limit``."""
+    if velocity > 0.0:
+        room = high - position - velocity * lag
+        speed = velocity
+    elif velocity < 0.0:
+        room = position - low + velocity * lag
+        speed = -velocity
+    else:
+        return 0.0
+    need = speed * speed / (2.0 * max(room, GUARD_SLACK))
+    if need < deceleration:
+        return 0.0
+    need = min(need, limit)
+    return -need if velocity > 0.0 else need
+
+
 @functools.cache
 def kernel():
     """``control_step`` compiled by numba (cached on disk: a few seconds the first time on a
@@ -248,8 +348,9 @@ def kernel():
         raise ValueError("the compiled quadrotor controller needs numba (pip install numba)")
     import numba
 
-    global _fenced
+    global _fenced, _guard
     _fenced = numba.njit(cache=True, inline="always")(_fenced)
+    _guard = numba.njit(cache=True, inline="always")(_guard)
     return numba.njit(cache=True)(control_step)
 
 

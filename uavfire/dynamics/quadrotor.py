@@ -334,6 +334,11 @@ class QuadrotorDynamics(DroneDynamics):
         values[cascade.G_FENCE_GAIN] = 0.5 / self.velocity_time_constant
         values[cascade.G_FENCE_LAG] = self.velocity_time_constant
         values[cascade.G_BRAKING : cascade.G_BRAKING + 3] = self.braking_acceleration
+        values[cascade.G_GUARD_LAG] = self.GUARD_LAG
+        values[cascade.G_GUARD_ACCEL : cascade.G_GUARD_ACCEL + 3] = self.guard_acceleration
+        values[cascade.G_FLOOR_BAND] = self.FLOOR_BAND
+        values[cascade.G_FLOOR_TAN] = math.tan(math.radians(self.FLOOR_TILT_DEG))
+        values[cascade.G_MIN_COLLECTIVE] = self.MIN_COLLECTIVE
         self._kernel_index, self._kernel_const, self._kernel_gains = index, const, values
         flags = 0
         for on, bit in (
@@ -447,9 +452,23 @@ class QuadrotorDynamics(DroneDynamics):
             self._apply_scalar(data, velocity_setpoints)
 
     def controller(self, data, velocity_setpoints, fence=None, positions=None):
-        if self.backend != "compiled" or (fence is not None and type(self).fence is not DroneDynamics.fence):
-            # The scalar reference path, or a subclass with its own geofence rule.
+        if fence is not None and type(self).fence is not DroneDynamics.fence:
+            # A subclass with its own geofence rule: its setpoints, without the guard.
             return super().controller(data, velocity_setpoints, fence, positions)
+        if self.backend != "compiled":
+            # The scalar reference path: the numpy fence on the setpoints, then the cascade
+            # with the rest of the fence law (guard, floor band, mixer).
+            if fence is None:
+                return functools.partial(self._apply_scalar, data, velocity_setpoints)
+            if positions is None:
+                raise ValueError("a geofence needs the drones' positions")
+            low, high = fence[0], fence[1]
+
+            def fenced() -> None:
+                limited = self.fence(positions(), velocity_setpoints, low, high)
+                self._apply_scalar(data, limited, (low, high))
+
+            return fenced
         args = self._kernel_args(data, velocity_setpoints, fence)
         if not self._gust_on:
             return functools.partial(self._kernel, *args)
@@ -531,9 +550,11 @@ class QuadrotorDynamics(DroneDynamics):
             raise ValueError("this MjData is not of the model the quadrotor controller was bound to")
         return data, qpos[None], qvel[None], ctrl[None], xfrc[None]
 
-    def _apply_scalar(self, data: mujoco.MjData, velocity_setpoints: np.ndarray) -> None:
+    def _apply_scalar(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence=None) -> None:
         """The reference path: the cascade in scalar Python, drone by drone (numpy's per-call
-        overhead, ~1 µs a call, would dominate a numpy version at a handful of drones)."""
+        overhead, ~1 µs a call, would dominate a numpy version at a handful of drones).
+        ``fence`` = (low, high): the setpoints are already fenced; the rest of the law (the
+        guard, the floor band, the roll-and-pitch-first mixer) acts here."""
         gains = self.params.gains
         g = self.gravity
         kv = gains.velocity_gain
@@ -548,6 +569,14 @@ class QuadrotorDynamics(DroneDynamics):
         dt = self._timestep
         qpos, qvel, ctrl, xfrc = data.qpos, data.qvel, data.ctrl, data.xfrc_applied
         setpoints = velocity_setpoints.tolist()
+        fence_on = fence is not None
+        if fence_on:
+            (lox, loy, loz), (hix, hiy, hiz) = np.asarray(fence[0]).tolist(), np.asarray(fence[1]).tolist()
+            guard_x, guard_y, guard_z = self.guard_acceleration.tolist()
+            guard_lag = self.GUARD_LAG
+            band = self.FLOOR_BAND
+            floor_tan = math.tan(math.radians(self.FLOOR_TILT_DEG))
+            min_collective = self.MIN_COLLECTIVE
         if self._gust_on:
             self._advance_gusts()
         for i in range(self._count):
@@ -578,17 +607,57 @@ class QuadrotorDynamics(DroneDynamics):
 
             # Velocity loop → desired acceleration, tilt-limited; thrust vector f.
             sx, sy, sz = setpoints[i]
+            bx = by = bz = 0.0
+            height = band_height = self.FLOOR_BAND
+            tilt_cap = tilt_limit
+            if fence_on:
+                # The guard: brake where the measured velocity would carry the drone past the
+                # fence line (DroneDynamics.GUARD_LAG and guard_acceleration).
+                px, py, pz = qpos[self._qpos_adr[i] : self._qpos_adr[i] + 3].tolist()
+                bx = cascade._guard(px, vx, lox, hix, guard_x, tilt_limit, guard_lag)
+                by = cascade._guard(py, vy, loy, hiy, guard_y, tilt_limit, guard_lag)
+                bz = cascade._guard(pz, vz, loz, hiz, guard_z, az_limit, guard_lag)
+                height, band_height = pz - loz, band
             # Vertical: P plus a clamped integral (autopilots carry one): while the attitude
             # lags a hard horizontal reversal the collective loses lift, and a P loop alone
             # let the drone sink 3.6 m over 60 steps of full back-and-forth commands.
             integral = self._vertical_integral[i] + ki * (sz - vz) * dt
             integral = min(max(integral, -integral_limit), integral_limit)
+            if bz != 0.0 and bz * integral < 0.0:
+                integral = 0.0  # the integral never pushes toward the face the guard brakes from
             self._vertical_integral[i] = integral
             ax, ay, az = kv * (sx - vx), kv * (sy - vy), kv * (sz - vz) + integral
-            horizontal = math.hypot(ax, ay)
-            if horizontal > tilt_limit:
-                ax, ay = ax * tilt_limit / horizontal, ay * tilt_limit / horizontal
+            if bz > 0.0:
+                az = max(az, bz)
+            elif bz < 0.0:
+                az = min(az, bz)
             az = min(max(az, -az_limit), az_limit)
+            if height < band_height:
+                # The floor band: the desired tilt narrows toward FLOOR_TILT_DEG, whatever az is.
+                tan_tilt = floor_tan + (tilt_limit / g - floor_tan) * max(height, 0.0) / band_height
+                tilt_cap = min(tilt_limit, tan_tilt * (g + az))
+            if bx != 0.0 or by != 0.0:
+                # A braking axis commands at least the guard's deceleration, within the tilt;
+                # the other horizontal axis gets what the tilt leaves.
+                if bx > 0.0:
+                    ax = max(ax, min(bx, tilt_cap))
+                elif bx < 0.0:
+                    ax = min(ax, max(bx, -tilt_cap))
+                if by > 0.0:
+                    ay = max(ay, min(by, tilt_cap))
+                elif by < 0.0:
+                    ay = min(ay, max(by, -tilt_cap))
+                if by == 0.0:
+                    ax = min(max(ax, -tilt_cap), tilt_cap)
+                    spare = math.sqrt(tilt_cap * tilt_cap - ax * ax)
+                    ay = min(max(ay, -spare), spare)
+                elif bx == 0.0:
+                    ay = min(max(ay, -tilt_cap), tilt_cap)
+                    spare = math.sqrt(tilt_cap * tilt_cap - ay * ay)
+                    ax = min(max(ax, -spare), spare)
+            horizontal = math.hypot(ax, ay)
+            if horizontal > tilt_cap:
+                ax, ay = ax * tilt_cap / horizontal, ay * tilt_cap / horizontal
             m = self._mass_list[i]
             fx, fy, fz = m * ax - dx, m * ay - dy, m * (az + g) - dz
             # Thrust-vector limit, vertical first (binds on weak airframes only): past it the
@@ -635,18 +704,37 @@ class QuadrotorDynamics(DroneDynamics):
             # torque part is scaled down (collective thrust first, as autopilots desaturate):
             # clipping each rotor alone drops the collective during hard manoeuvres, and the
             # drone sank up to 2 m/s through its vertical setpoint.
+            # Under the fence roll and pitch come first and yaw gets what is left, and the
+            # collective rises (up to MIN_COLLECTIVE of the weight) until the roll and pitch
+            # torque fits: at a near-zero collective a swinging drone has no torque and tumbles.
             low, high = self._range_list[i]
+            if fence_on:
+                floor_thrust = 0.0
+                for row, lo in zip(self._mixer_list[i], low):
+                    floor_thrust = max(floor_thrust, (lo - (row[1] * tx + row[2] * ty)) / row[0])
+                thrust = max(thrust, min(floor_thrust, min_collective * m * g))
             scale = 1.0
             parts = []
             for row, lo, hi in zip(self._mixer_list[i], low, high):
                 base = min(max(row[0] * thrust, lo), hi)
-                torque = row[1] * tx + row[2] * ty + row[3] * tz
+                torque = row[1] * tx + row[2] * ty
+                if not fence_on:
+                    torque += row[3] * tz
                 if base + scale * torque > hi:
                     scale = (hi - base) / torque
                 elif base + scale * torque < lo:
                     scale = (lo - base) / torque
                 parts.append((base, torque))
             commands = [base + scale * torque for base, torque in parts]
+            if fence_on:
+                yaw_scale = 1.0
+                for row, lo, hi, command in zip(self._mixer_list[i], low, high, commands):
+                    torque = row[3] * tz
+                    if command + yaw_scale * torque > hi:
+                        yaw_scale = max((hi - command) / torque, 0.0)
+                    elif command + yaw_scale * torque < lo:
+                        yaw_scale = max((lo - command) / torque, 0.0)
+                commands = [c + yaw_scale * row[3] * tz for c, row in zip(commands, self._mixer_list[i])]
             if self._lag_on:
                 # Each rotor's thrust follows its command with a first-order lag.
                 state = self._rotor_state[i]
