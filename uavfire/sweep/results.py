@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from uavfire.baselines import UNTRAINED
-from uavfire.fileio import atomic_write_text
+from uavfire.fileio import InputFileError, atomic_write_text, open_input, read_json
 from uavfire.sweep import stats
 from uavfire.sweep.jobs import flatten, read_complete
 from uavfire.sweep.spec import BASELINE_CONFIG, CONFIGS
@@ -43,7 +42,11 @@ def _settings(out: Path) -> dict[str, Any]:
     path = out / "sweep.json"
     if not path.is_file():
         raise FileNotFoundError(f"no sweep.json in {out}: not a sweep folder")
-    return json.loads(path.read_text())
+    settings = read_json(path, "sweep settings")  # a torn file is refused, naming it
+    keys = ("eval_episodes", "eval_seed")
+    if not isinstance(settings, dict) or any(type(settings.get(key)) is not int for key in keys):
+        raise InputFileError(f"sweep settings {str(path)!r}: not a uavfire sweep.json (no {list(keys)})")
+    return settings
 
 
 def collect(out: str | Path) -> list[dict[str, Any]]:
@@ -149,8 +152,7 @@ def read_summary(out: str | Path) -> list[dict[str, Any]]:
     path = Path(out) / "summary.csv"
     if not path.is_file():
         raise FileNotFoundError(f"no summary.csv in {out}: run uavfire sweep first")
-    with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = _csv_rows(path, "summary table")
     parsed = []
     for row in rows:
         entry: dict[str, Any] = {"scenario": int(row["scenario"]), "config": row["config"]}
@@ -171,8 +173,7 @@ def read_seed_values(
     path = Path(out) / "results.csv"
     if not path.is_file():
         return {}
-    with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = _csv_rows(path, "results table")
     found: dict[tuple[int, str], dict[str, list[float]]] = {}
     for row in rows:
         try:
@@ -189,6 +190,15 @@ def read_seed_values(
     return found
 
 
+def _csv_rows(path: Path, what: str) -> list[dict[str, str]]:
+    """The rows of a CSV file the sweep wrote (a regular file, capped in size)."""
+    with open_input(path, what, limit="csv") as handle:
+        try:
+            return list(csv.DictReader(io.TextIOWrapper(handle, encoding="utf-8", newline="")))
+        except (csv.Error, UnicodeDecodeError) as error:
+            raise InputFileError(f"{what} {str(path)!r} is not a readable CSV file: {error}") from None
+
+
 def _finite(text: str | None) -> float | None:
     try:
         value = float(text or "nan")
@@ -203,7 +213,7 @@ def read_baselines(out: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
     for path in sorted(Path(out).glob("baselines/s*/*.json")):
         try:
             scenario = int(path.parent.name[1:])
-            summary = json.loads(path.read_text())
+            summary = read_json(path, "baseline evaluation")
         except (ValueError, OSError):
             continue
         if isinstance(summary, dict) and "success_rate" in summary:

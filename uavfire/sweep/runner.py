@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from uavfire.errors import UserError
-from uavfire.fileio import atomic_write_text
+from uavfire.fileio import atomic_write_text, read_json
 from uavfire.sweep.jobs import (
     baselines_payload,
     finished_trial_seconds,
@@ -167,9 +167,11 @@ def _check_settings(spec: SweepSpec, out: Path) -> None:
     ours = spec.settings()
     if path.is_file():
         try:
-            theirs = json.loads(path.read_text())
-        except ValueError:
-            raise UserError(f"{path} is not valid JSON: not a sweep folder, or a damaged one") from None
+            theirs = read_json(path, "sweep settings")
+        except ValueError as error:
+            raise UserError(f"{error}: not a sweep folder, or a damaged one") from None
+        if not isinstance(theirs, dict) or not isinstance(theirs.get("train", {}), dict):
+            raise UserError(f"{path} is not a uavfire sweep.json: not a sweep folder, or a damaged one")
         changed = [key for key in ("eval_episodes", "eval_seed") if theirs.get(key) != ours[key]]
         recorded = theirs.get("train", {})
         for scenario, config in ours["train"].items():

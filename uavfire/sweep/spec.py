@@ -18,9 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from uavfire.baselines import BASELINES, UNTRAINED
+from uavfire.fileio import check_input_file, read_yaml_file
 from uavfire.reward import COMPONENTS
 
 BASELINE_CONFIG = "baseline"
@@ -110,6 +109,27 @@ def disabled_component(config: str) -> str | None:
     return None if config == BASELINE_CONFIG else config[len("no_") :]
 
 
+TEMPLATE_NAMES = ("scenario",)
+"""The names ``train_config`` may hold in braces (``train/scenario{scenario}.yaml``)."""
+
+
+def check_template(template: str) -> None:
+    """``ValueError`` when ``train_config`` holds a ``{...}`` other than :data:`TEMPLATE_NAMES`:
+    the template is filled by plain replacement, never ``str.format`` (which would read
+    attributes and items of the values it is given)."""
+    rest = template
+    for name in TEMPLATE_NAMES:
+        rest = rest.replace("{" + name + "}", "")
+    if "{" in rest or "}" in rest:
+        names = ", ".join("{" + name + "}" for name in TEMPLATE_NAMES)
+        raise ValueError(f"train_config {template[:80]!r}: only {names} may stand in braces")
+
+
+def fill_template(template: str, scenario: int) -> str:
+    """``train_config`` with ``{scenario}`` replaced by the scenario's number."""
+    return template.replace("{scenario}", str(int(scenario)))
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """One sweep: the grid, the training schedule and the evaluation."""
@@ -163,12 +183,14 @@ class SweepSpec:
         object.__setattr__(self, "cpus_per_trial", float(self.cpus_per_trial))
         if self.train_config is not None and not isinstance(self.train_config, str):
             raise ValueError(f"train_config must be a path template, got {self.train_config!r}")
+        if self.train_config is not None:
+            check_template(self.train_config)
 
     def replace(self, **changes: Any) -> SweepSpec:
         return dataclasses.replace(self, **changes)
 
     def train_config_path(self, scenario: int) -> Path | None:
-        return None if self.train_config is None else Path(self.train_config.format(scenario=scenario))
+        return None if self.train_config is None else Path(fill_template(self.train_config, scenario))
 
     def trial_config(self, scenario: int, config: str, seed: int):
         """The ``TrainConfig`` of one trial: the scenario's file (if any) < ``train`` < the grid."""
@@ -232,14 +254,7 @@ def load_spec(path: str | Path) -> dict[str, Any]:
     """Read a sweep YAML into a mapping of :class:`SweepSpec` fields (validated later with
     the flags on top); ``train_config`` is resolved relative to the file's folder."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"sweep spec not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as error:
-        where = getattr(error, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise ValueError(f"{path}: not valid YAML{line}") from None
+    data = read_yaml_file(path, "sweep spec", limit="spec") or {}  # a regular file, no duplicate keys
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of sweep settings, got {type(data).__name__}")
     unknown = sorted(set(data) - set(SPEC_KEYS))
@@ -248,7 +263,12 @@ def load_spec(path: str | Path) -> dict[str, Any]:
     if data.get("train_config") is not None:
         template = str(data["train_config"])
         if not Path(template).is_absolute():
-            template = str((path.parent / template).resolve())
+            try:
+                template = str((path.parent / template).resolve())
+            except (OSError, RuntimeError) as error:  # a symbolic-link loop
+                raise ValueError(
+                    f"{path}: train_config {template[:80]!r} cannot be resolved: {error}"
+                ) from None
         data["train_config"] = template
     for key in ("scenarios", "seeds", "configs", "baselines"):
         if key in data and data[key] is None:
@@ -271,7 +291,7 @@ def make_spec(data: dict[str, Any]) -> SweepSpec:
         raise ValueError(f"sweep spec: {error}") from None
     for scenario in spec.scenarios:  # every trial's TrainConfig must build before Ray starts
         path = spec.train_config_path(scenario)
-        if path is not None and not path.is_file():
-            raise FileNotFoundError(f"train_config for scenario {scenario} not found: {path}")
+        if path is not None:
+            check_input_file(path, f"train_config for scenario {scenario}", limit="config")
         spec.trial_config(scenario, spec.configs[0], spec.seeds[0])
     return spec

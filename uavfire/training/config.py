@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from uavfire.fileio import atomic_write_text
+from uavfire.fileio import atomic_write_text, read_yaml_file
 from uavfire.validation import (
     NON_NEGATIVE,
     POSITIVE,
@@ -240,18 +240,7 @@ def read_yaml(path: str | Path, *, complete: bool = False) -> dict[str, Any]:
     ``FileNotFoundError``, a file that is not YAML (or not a mapping) ``ValueError``.
     ``complete``: the file must name every field (a run's own ``config.yaml``)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a text file (YAML must be UTF-8)") from None
-    except RecursionError:
-        raise ValueError(f"{path}: nested too deeply to be a config") from None
-    except yaml.YAMLError as error:
-        where = getattr(error, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise ValueError(f"{path}: not valid YAML{line}") from None
+    data = read_yaml_file(path, "config file", limit="config")  # a regular file, capped, no duplicate keys
     data = {} if data is None else data
     required = set(field_names()) - set(ADDED_LATER)
     if complete and (not isinstance(data, dict) or required - set(data)):
