@@ -12,7 +12,6 @@ the package and the sweep folder (a shared file system), not the driver's files.
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from collections.abc import Mapping
@@ -29,6 +28,7 @@ from uavfire.evaluation import (
     untrained_policy,
     write_json,
 )
+from uavfire.fileio import read_json
 from uavfire.sweep.spec import Job, SweepSpec
 
 SUMMARY_KEYS = ("scenario", "policy", "episodes", "seed", "success_rate", "no_avoidable_crash_rate")
@@ -49,7 +49,7 @@ def baseline_path(out: Path, scenario: int, name: str) -> Path:
 def read_complete(path: Path, *, scenario: int, episodes: int, seed: int) -> dict[str, Any] | None:
     """The evaluation summary at ``path`` if it is whole and of these settings, else None."""
     try:
-        summary = json.loads(Path(path).read_text())
+        summary = read_json(path, "evaluation summary")
     except (OSError, ValueError):
         return None
     if not isinstance(summary, dict) or any(key not in summary for key in SUMMARY_KEYS):
@@ -127,7 +127,7 @@ def trial_seconds(path: Path) -> float | None:
     """How long the finished training trial whose evaluation JSON is ``path`` took (its
     training and its evaluation, from the file's ``sweep`` record), or None when unknown."""
     try:
-        record = json.loads(Path(path).read_text())["sweep"]
+        record = read_json(path, "evaluation summary")["sweep"]
         seconds = float(record["train_wall_s"]) + float(record["eval_wall_s"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -158,7 +158,7 @@ def trained_episodes(folder: Path) -> tuple[int, float] | None:
     checkpoint = latest_checkpoint(folder)
     if checkpoint is None:
         return None
-    state = json.loads((checkpoint / STATE).read_text())
+    state = read_json(checkpoint / STATE, "checkpoint state")
     return int(state["episode"]), float(state["elapsed_s"])
 
 

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from uavfire.fileio import ZIP_ERRORS, MiB, open_npz, read_json
+
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
     """The checkpoint folder named by ``checkpoints/LATEST``, or None."""
@@ -108,6 +110,11 @@ class RunLock:
 
 STATE = "state.json"
 RNG = "rng.npz"
+CANNOT_RESUME = (
+    "the run cannot be resumed from it: start a new run with another --out (the models kept so far "
+    "are in models/, for uavfire eval)"
+)
+"""What to do with a checkpoint whose parts are torn or gone (only the last one is kept)."""
 
 
 def save_state(
@@ -152,8 +159,8 @@ def load_state(folder: Path, model: Any, env: Any) -> dict:
     import torch as th
 
     try:
-        state = json.loads((folder / STATE).read_text())
-        with np.load(folder / RNG, allow_pickle=False) as arrays:
+        state = read_json(folder / STATE, "checkpoint state")
+        with open_npz(folder / RNG, "checkpoint generators", limit="npz", entry_limit=16 * MiB) as arrays:
             saved = {name: arrays[name] for name in arrays.files}
         torch_state, keys = saved["torch"], saved["numpy_keys"]
         python = state.get("python_rng")
@@ -165,8 +172,9 @@ def load_state(folder: Path, model: Any, env: Any) -> dict:
         rng = state["numpy_rng"]
         numpy_state = (rng["kind"], keys, int(rng["position"]), int(rng["has_gauss"]), float(rng["cached"]))
         counters = {name: int(state[name]) for name in ("episode", "num_timesteps", "n_updates")}
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"checkpoint {folder} is unreadable: {type(error).__name__}: {error}") from None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, *ZIP_ERRORS) as error:
+        reason = f"{type(error).__name__}: {error}"
+        raise ValueError(f"checkpoint {folder} is unreadable: {reason}; {CANNOT_RESUME}") from None
     env.load_state_dict(state["env"])
     model.num_timesteps = counters["num_timesteps"]
     model._n_updates = counters["n_updates"]
@@ -195,12 +203,22 @@ def save_replay(buffer: Any, path: Path) -> None:
 
 
 def load_replay(buffer: Any, path: Path) -> None:
-    """Fill an SB3 ``ReplayBuffer`` of the same shape from :func:`save_replay`'s file."""
-    with np.load(path) as data:
-        filled = len(data["actions"])
-        if filled > buffer.buffer_size or data["actions"].shape[1:] != buffer.actions.shape[1:]:
-            raise ValueError(f"replay file {path} does not fit the model's buffer")
-        for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
-            getattr(buffer, name)[:filled] = data[name]
-        buffer.pos = int(data["pos"])
-        buffer.full = bool(data["full"])
+    """Fill an SB3 ``ReplayBuffer`` of the same shape from :func:`save_replay`'s file; each
+    array of the file may declare at most the size of the buffer's (checked before any is
+    inflated).  A missing, torn or misfit file is one ``ValueError`` that says what to do."""
+    path = Path(path)
+    if not os.path.lexists(path):
+        raise ValueError(f"checkpoint {path.parent} has no {path.name} (deleted?): {CANNOT_RESUME}")
+    names = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+    caps = {name: getattr(buffer, name).nbytes + 4096 for name in names}
+    try:
+        with open_npz(path, "replay buffer", limit="replay", entry_limit=4096, entry_limits=caps) as data:
+            filled = len(data["actions"])
+            if filled > buffer.buffer_size or data["actions"].shape[1:] != buffer.actions.shape[1:]:
+                raise ValueError(f"replay file {path} does not fit the model's buffer")
+            for name in names:
+                getattr(buffer, name)[:filled] = data[name]
+            buffer.pos = int(data["pos"])
+            buffer.full = bool(data["full"])
+    except (OSError, ValueError, KeyError, TypeError, *ZIP_ERRORS) as error:
+        raise ValueError(f"replay buffer {path} is unreadable: {error}; {CANNOT_RESUME}") from None

@@ -16,16 +16,28 @@ run's ``config.yaml`` when it sits in a run folder, and otherwise only with
 from __future__ import annotations
 
 import json
-import zipfile
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from uavfire.fileio import LIMITS, InputFileError, MiB, check_input_file, open_zip, read_zip_entry
 from uavfire.training.config import TrainConfig, from_mapping, load_yaml, with_legacy_fields
 
 METADATA = "uavfire.json"
 FORMAT = 1
+METADATA_LIMIT = 4 * MiB
+"""Largest ``uavfire.json`` read (a config and an observation spec: ~3 kB)."""
+DATA_LIMIT = 64 * MiB
+"""Largest SB3 ``data`` entry read (~20 kB: plain values and pickles kept as strings)."""
+
+
+def _model_zip(path: Path, entry_limit: int = LIMITS["model"]):
+    """:func:`uavfire.fileio.open_zip` of a model file: ``uavfire.json`` and ``data`` capped
+    as above, every other entry at ``entry_limit``."""
+    limits = {METADATA: METADATA_LIMIT, "data": DATA_LIMIT}
+    return open_zip(path, "model", limit="model", entry_limit=entry_limit, entry_limits=limits)
 
 
 def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None) -> Any:
@@ -92,17 +104,21 @@ def save_model(model: Any, path: Path, config: TrainConfig) -> None:
     spec = getattr(model.get_env(), "observation_spec", None)
     if spec is not None:
         metadata["observation_spec"] = spec.to_dict()
+    import zipfile
+
     with zipfile.ZipFile(path, "a") as archive:
         archive.writestr(METADATA, json.dumps(metadata))
 
 
 def _read_metadata(path: Path) -> dict | None:
     try:
-        with zipfile.ZipFile(path) as archive:
+        with _model_zip(path) as archive:
             if METADATA not in archive.namelist():
                 return None
-            data = json.loads(archive.read(METADATA))
-    except (zipfile.BadZipFile, OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            data = json.loads(read_zip_entry(archive, METADATA, f"model {str(path)!r}", limit=METADATA_LIMIT))
+    except InputFileError:
+        raise
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
         raise ValueError(f"cannot read model {str(path)!r}: {type(error).__name__}: {error}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("config"), dict):
         raise ValueError(f"model {str(path)!r}: {METADATA} is not a uavfire model description")
@@ -113,9 +129,9 @@ def gradient_updates(path: Path) -> int | None:
     """How many gradient steps the model at ``path`` had taken when it was saved (SB3's
     ``_n_updates``), or None when the file does not say; 0 is the initialised network."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError, json.JSONDecodeError):
+        with _model_zip(path) as archive:
+            data = json.loads(read_zip_entry(archive, "data", f"model {str(path)!r}", limit=DATA_LIMIT))
+    except (KeyError, OSError, ValueError, RecursionError):  # InputFileError, JSONDecodeError
         return None
     updates = data.get("_n_updates") if isinstance(data, dict) else None
     return updates if isinstance(updates, int) and not isinstance(updates, bool) and updates >= 0 else None
@@ -143,8 +159,14 @@ def read_config(path: Path) -> TrainConfig | None:
 
 
 def run_config_of(path: Path) -> Path:
-    """Where a checkpoint's run keeps its ``config.yaml`` (``<run>/checkpoints/ep-N/model.zip``)."""
-    return Path(path).resolve().parent.parent.parent / "config.yaml"
+    """Where a checkpoint's run keeps its ``config.yaml`` (``<run>/checkpoints/ep-N/model.zip``);
+    a path that is a symbolic-link loop is ``InputFileError``."""
+    try:
+        resolved = Path(path).resolve()
+    except (OSError, RuntimeError):  # a symbolic-link loop: check_input_file names it
+        check_input_file(path, "model", limit="model")
+        raise
+    return resolved.parent.parent.parent / "config.yaml"
 
 
 def model_config(path: Path) -> TrainConfig | None:
@@ -159,8 +181,14 @@ def model_config(path: Path) -> TrainConfig | None:
 def load_model(
     path: Path, config: TrainConfig, env: Any, *, device: str = "cpu", buffer_size: int | None = None
 ):
-    """A model of ``config`` on ``env`` with the tensors of ``path`` (no unpickling)."""
+    """A model of ``config`` on ``env`` with the tensors of ``path`` (no unpickling).  Every
+    entry of the file must declare a size that tensors of this model fit in (its weights,
+    their targets and Adam's two moments: 4 × the policy's bytes, and 1 MB for headers),
+    checked before SB3 inflates any."""
     model = build_model(config.replace(device=device), env, buffer_size=buffer_size)
+    weights = sum(t.numel() * t.element_size() for t in model.policy.state_dict().values())
+    with _model_zip(path, entry_limit=4 * weights + MiB):
+        pass
     try:
         model.set_parameters(str(path), exact_match=True, device=device)
     except Exception as error:  # noqa: BLE001 - any failure is the file's: report it in one line
@@ -214,12 +242,13 @@ def load_team_policy(
     from uavfire.agents.policy import team_policy
 
     path = Path(path)
-    if not path.is_file() and path.with_suffix(".zip").is_file():
+    if not os.path.lexists(path) and path.with_suffix(".zip").is_file():
         path = path.with_suffix(".zip")
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise FileNotFoundError(
             f"model {str(path)!r} does not exist (expected a .zip saved by uavfire train)"
         )
+    check_input_file(path, "model", limit="model")  # a regular file: not a pipe, a device, a loop
     config = model_config(path)
     if config is not None:
         env = make_vec_env(config.replace(num_envs=1))
@@ -232,7 +261,11 @@ def load_team_policy(
             "it would unpickle code from the file: pass --trust-pickle if you trust where it came from"
         )
     overrides = trained_env_overrides(path) if env_overrides is None else dict(env_overrides)
-    spec = read_observation_spec(path) if config is not None else None
+    spec = None  # --trust-pickle: an SB3 file says nothing of its observations; only the width is checked
+    if config is not None:
+        # A file without a stored spec (saved before specs were, or loaded through its run's
+        # config.yaml) is held to the spec its config builds: the check is never skipped.
+        spec = read_observation_spec(path) or getattr(env, "observation_spec", None)
     try:
         return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec)
     except ValueError as error:
