@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavfire.validation import (
-    NON_NEGATIVE,
-    POSITIVE,
+    LENGTH,
     PROBABILITY,
     Choice,
     Integer,
@@ -100,13 +99,13 @@ class Scenario:
                 "fire_height": Number(0.0, height, low_open=True),
                 "num_fires": Integer(1, MAX_FIRES),
                 "line_y": Number(0.0, depth),
-                "min_fire_separation": NON_NEGATIVE,
-                "spawn_clearance": NON_NEGATIVE,
+                "min_fire_separation": LENGTH,
+                "spawn_clearance": LENGTH,
                 "wall_x": Number(0.0, width),
                 "wall_spacing": Number(depth / MAX_FIRES, depth),
                 "spread_probability": PROBABILITY,
-                "spread_radius": POSITIVE,
-                "spread_min_separation": NON_NEGATIVE,
+                "spread_radius": Number(0.0, LENGTH.high, low_open=True),
+                "spread_min_separation": LENGTH,
                 "crash_probability": PROBABILITY,
                 "spawn_x": ListOf(Number(0.0, width), length=2),
                 "spawn_y_left": ListOf(Number(0.0, depth), length=2),

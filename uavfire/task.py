@@ -19,7 +19,7 @@ from uavfire.fire import FireField
 from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs, row_norms
 from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
-from uavfire.validation import NON_NEGATIVE, Choice, Flag, Integer, Number, check_fields
+from uavfire.validation import LENGTH, Choice, Flag, Integer, Number, check_fields
 
 CURRICULUM_LEVELS = obs_layout.CURRICULUM_LEVELS
 BOUNDS = ("geofence", "solid")
@@ -89,16 +89,16 @@ class TaskConfig:
                 "max_steps": Integer(1, MAX_EPISODE_STEPS),
                 "control_period": Number(0.0, 10.0, low_open=True),
                 "bounds": Choice(BOUNDS),
-                "view_radius": NON_NEGATIVE,
+                "view_radius": LENGTH,
                 "fence_clearance": Number(0.0, 2.0),
                 "max_visible_fires": Integer(1, MAX_FIRES),
                 "observe_velocity": Flag(),
-                "position_noise": NON_NEGATIVE,
-                "velocity_noise": NON_NEGATIVE,
-                "sensor_range": NON_NEGATIVE,
-                "fire_below_range": NON_NEGATIVE,
+                "position_noise": Number(0.0, 100.0),  # m
+                "velocity_noise": Number(0.0, 100.0),  # m/s
+                "sensor_range": LENGTH,
+                "fire_below_range": LENGTH,
                 "fire_pool_size": Integer(1, MAX_FIRES),
-                "spread_drone_clearance": NON_NEGATIVE,
+                "spread_drone_clearance": LENGTH,
                 "curriculum_level": Integer(min(CURRICULUM_LEVELS), max(CURRICULUM_LEVELS)),
             },
         )

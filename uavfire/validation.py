@@ -27,21 +27,21 @@ class Number:
 
     def describe(self) -> str:
         kind = "an integer" if self.integer else "a finite number"
+        bounds = self.bounds()
+        return f"{kind} {bounds}" if bounds else kind
+
+    def bounds(self) -> str:
+        """The range alone, e.g. ``> 0 and <= 50`` ("" when unbounded)."""
         low = None if self.low is None else (">" if self.low_open else ">=") + f" {self._show(self.low)}"
         high = None if self.high is None else ("<" if self.high_open else "<=") + f" {self._show(self.high)}"
-        if low and high:
-            return f"{kind} {low} and {high}"
-        return f"{kind} {low or high}" if (low or high) else kind
+        return " and ".join(part for part in (low, high) if part)
 
     def _show(self, bound: float) -> str:
         return str(int(bound)) if self.integer else f"{bound:g}"
 
     def check(self, name: str, value: Any) -> None:
         if not self.accepts(value):
-            hint = ""
-            if isinstance(value, str) and _parses_as_number(value):
-                hint = " (a string: YAML reads 1e-3 as text, write 1.0e-3)"
-            raise ValueError(f"{name} must be {self.describe()}, got {shown(value)}{hint}")
+            raise ValueError(f"{name} must be {self.describe()}, got {shown(value)}{string_hint(value)}")
 
     def accepts(self, value: Any) -> bool:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -64,6 +64,14 @@ def shown(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def string_hint(value: Any) -> str:
+    """For a string that reads as a number (YAML takes ``1e-3``, an exponent without a sign
+    or a dot, as text): how to write it; else ""."""
+    if isinstance(value, str) and _parses_as_number(value):
+        return " (a string: YAML reads 1e-3 as text, write 1.0e-3)"
+    return ""
+
+
 def _parses_as_number(text: str) -> bool:
     try:
         float(text)
@@ -77,10 +85,25 @@ def Integer(low: int | None = None, high: int | None = None) -> Number:  # noqa:
     return Number(low, high, integer=True)
 
 
+MAX_SEED = 2**32 - 1
+"""The largest seed: ``numpy.random.seed`` (which SB3 calls) takes no more.  Every seed a
+command takes (``train``, ``eval``, ``render``, ``select``, ``figures``, a sweep's) is held
+to 0..MAX_SEED (:data:`SEED`, :func:`check_seed`)."""
+SEED = Integer(0, MAX_SEED)
+
+
+def check_seed(flag: str, value: Any) -> None:
+    """``ValueError`` unless ``value`` is a seed (0..:data:`MAX_SEED`); ``flag`` names it."""
+    if not SEED.accepts(value):
+        raise ValueError(f"{flag} must be >= 0 and <= {MAX_SEED}, got {shown(value)}")
+
+
 POSITIVE = Number(0.0, low_open=True)
 NON_NEGATIVE = Number(0.0)
 PROBABILITY = Number(0.0, 1.0)
 ANY = Number()
+LENGTH = Number(0.0, 1000.0)
+"""A distance in metres: up to 1 km, fifty arena widths (a typo such as 1e300 is refused)."""
 
 
 @dataclass(frozen=True)

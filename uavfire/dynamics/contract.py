@@ -14,6 +14,8 @@ import mujoco
 import numpy as np
 
 from uavfire.dynamics.quadrotor import ROTORS, QuadrotorDynamics
+from uavfire.fileio import InputFileError, check_input_file
+from uavfire.validation import Number
 
 THRUST_ACTUATORS = tuple(f"thrust_{r}" for r in ROTORS)
 # The scene's contact bits: fires and the arena's faces are contype 2 / conaffinity 1.
@@ -24,6 +26,12 @@ MIN_THRUST_TO_WEIGHT = 1.7
 its geofence (which brakes at the nominal acceleration limits) was overshot: measured on a
 3 kg F450 variant, scenario 6, 300 random steps — 4 boundary crashes at 1.3 and at 1.5, none
 at 1.7 and above."""
+
+
+DRONE_MASS = Number(0.001, 100.0)
+"""kg: a 1 g micro drone to a 100 kg heavy lifter (Crazyflie 2: 0.027, F450: 1.5)."""
+ROTOR_THRUST = Number(0.0, 2000.0, low_open=True)
+"""N: each rotor's top thrust (``ctrlrange``'s upper end; Crazyflie 2: 0.16, F450: 8)."""
 
 
 def _collides_with_world(contype: int, conaffinity: int) -> bool:
@@ -37,8 +45,12 @@ def check_drone_xml(path: str | os.PathLike) -> Path:
     def fail(problem: str) -> ValueError:
         return ValueError(f"drone_xml {str(path)!r}: {problem}")
 
-    if not path.is_file():
-        raise fail("no such file" if not path.exists() else "not a file")
+    if not os.path.lexists(path):
+        raise fail("no such file")
+    try:  # a regular file of sane size: not a pipe, a device, a folder or a link loop
+        check_input_file(path, "drone_xml", limit="xml")
+    except (InputFileError, FileNotFoundError) as error:
+        raise ValueError(str(error)) from None
     try:
         root = ElementTree.parse(path).getroot()
     except ElementTree.ParseError as error:
@@ -141,9 +153,14 @@ def check_drone_xml(path: str | os.PathLike) -> Path:
             "the rotors cannot control roll, pitch, yaw and thrust independently (singular allocation: "
             "check the rotor sites' positions and the yaw signs in gear[5])"
         )
+    mass = float(model.body_subtreemass[body])
+    if not DRONE_MASS.accepts(mass):
+        raise fail(f"the drone's mass must be {DRONE_MASS.bounds()} kg, got {mass:.4g}")
+    ranges = model.actuator_ctrlrange[actuators]
+    if not all(ROTOR_THRUST.accepts(float(top)) for top in ranges[:, 1]):
+        raise fail(f"each rotor's top thrust must be {ROTOR_THRUST.bounds()} N, got {ranges[:, 1].tolist()}")
     weight = model.body_subtreemass[body] * GRAVITY
     hover = np.linalg.solve(allocation, [weight, 0.0, 0.0, 0.0])
-    ranges = model.actuator_ctrlrange[actuators]
     thrust_to_weight = float(allocation[0] @ ranges[:, 1]) / weight
     if (
         np.any(hover < ranges[:, 0])

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from uavfire.dynamics.base import DroneDynamics
-from uavfire.dynamics.quadrotor import ASSETS, ROTORS, check_number
+from uavfire.dynamics.quadrotor import ASSETS, PARAMETER_RULES, ROTORS, check_number
 
 LEVEL = (1.0, 0.0, 0.0, 0.0)
 
@@ -38,8 +38,8 @@ class KinematicParams:
     """m/s, as the F450 plug-in."""
 
     def __post_init__(self) -> None:
-        check_number("max_horizontal_speed", self.max_horizontal_speed, positive=True)
-        check_number("max_vertical_speed", self.max_vertical_speed, positive=True)
+        for name in ("max_horizontal_speed", "max_vertical_speed"):
+            check_number(name, getattr(self, name), rule=PARAMETER_RULES[name])
 
 
 def kinematic_param_names() -> set[str]:

@@ -35,7 +35,7 @@ import numpy as np
 
 from uavfire.dynamics import cascade
 from uavfire.dynamics.base import DroneDynamics
-from uavfire.validation import NON_NEGATIVE, POSITIVE
+from uavfire.validation import Number, string_hint
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 """``uavfire/assets/``: the MJCF files, shipped as package data."""
@@ -79,10 +79,7 @@ class QuadrotorGains:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            positive = field.name not in ("vertical_integral_gain", "max_vertical_integral")
-            check_number(field.name, getattr(self, field.name), positive=positive)
-        if self.max_tilt_deg >= 90:
-            raise ValueError(f"max_tilt_deg must be < 90, got {self.max_tilt_deg!r}")
+            check_number(field.name, getattr(self, field.name), rule=PARAMETER_RULES[field.name])
 
 
 @dataclass(frozen=True)
@@ -124,11 +121,10 @@ class QuadrotorParams:
     cylinder geoms ``prop_fl`` … ``prop_br``."""
 
     def __post_init__(self) -> None:
-        for name in ("max_horizontal_speed", "max_vertical_speed"):
-            check_number(name, getattr(self, name), positive=True)
-        for name in ("drag_coefficient", "motor_time_constant", "gust_intensity", "rotor_radius"):
-            check_number(name, getattr(self, name))
-        check_number("gust_time_constant", self.gust_time_constant, positive=True)
+        for name in ("max_horizontal_speed", "max_vertical_speed", "drag_coefficient"):
+            check_number(name, getattr(self, name), rule=PARAMETER_RULES[name])
+        for name in ("motor_time_constant", "gust_intensity", "gust_time_constant", "rotor_radius"):
+            check_number(name, getattr(self, name), rule=PARAMETER_RULES[name])
         if not isinstance(self.ground_effect, (bool, np.bool_)):
             raise ValueError(f"ground_effect must be true or false, got {self.ground_effect!r}")
         wind = self.wind
@@ -140,16 +136,44 @@ class QuadrotorParams:
             raise ValueError(f"wind must be a 3-vector of numbers (m/s), got {self.wind!r}") from None
         if not all(math.isfinite(w) for w in wind):
             raise ValueError(f"wind must be finite, got {self.wind!r}")
+        for axis, speed in zip("xyz", wind):
+            check_number(f"wind[{axis}]", speed, rule=PARAMETER_RULES["wind"])
         object.__setattr__(self, "wind", wind)
 
 
-def check_number(name: str, value, positive: bool = False) -> None:
-    """``value`` is a finite number ≥ 0 (> 0 when ``positive``), else a ValueError (the rule is
-    ``uavfire.validation``'s; the message names only the bound, as plug-in parameters always have)."""
+PARAMETER_RULES: dict[str, Number] = {
+    # QuadrotorParams (and KinematicParams' speeds)
+    "max_horizontal_speed": Number(0.0, 50.0, low_open=True),  # m/s
+    "max_vertical_speed": Number(0.0, 20.0, low_open=True),  # m/s
+    "drag_coefficient": Number(0.0, 100.0),  # N per m/s
+    "motor_time_constant": Number(0.0, 10.0),  # s
+    "gust_intensity": Number(0.0, 50.0),  # m/s
+    "gust_time_constant": Number(0.0, 1000.0, low_open=True),  # s
+    "rotor_radius": Number(0.0, 2.0),  # m
+    "wind": Number(-50.0, 50.0),  # m/s, each axis
+    # QuadrotorGains
+    "velocity_gain": Number(0.0, 100.0, low_open=True),  # 1/s
+    "max_tilt_deg": Number(0.0, 90.0, low_open=True, high_open=True),  # degrees
+    "max_vertical_acceleration": Number(0.0, 100.0, low_open=True),  # m/s²
+    "vertical_integral_gain": Number(0.0, 1000.0),  # 1/s²
+    "max_vertical_integral": Number(0.0, 100.0),  # m/s²
+    "attitude_gain": Number(0.0, 1000.0, low_open=True),  # 1/s
+    "rate_gain": Number(0.0, 1000.0, low_open=True),  # 1/s
+    "max_body_rate": Number(0.0, 100.0, low_open=True),  # rad/s
+}
+"""The range of every numeric plug-in parameter (``dynamics_params``): wide enough for any
+airframe the contract admits (the defaults sit well inside), narrow enough that a typo such
+as 1e300 is refused with the range instead of flying."""
+
+
+def check_number(name: str, value, positive: bool = False, rule: Number | None = None) -> None:
+    """``value`` is a finite number inside ``rule`` (default: ≥ 0, or > 0 when ``positive``),
+    else a ValueError naming the range (and, for a string such as ``"1e3"``, how to write it)."""
+    rule = rule or Number(0.0, low_open=positive)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if not (POSITIVE if positive else NON_NEGATIVE).accepts(value):
-        raise ValueError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value!r}")
+        raise ValueError(f"{name} must be a number {rule.bounds()}, got {value!r}{string_hint(value)}")
+    if not rule.accepts(value):
+        raise ValueError(f"{name} must be {rule.bounds()}, got {value!r}")
 
 
 class QuadrotorDynamics(DroneDynamics):

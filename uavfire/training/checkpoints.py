@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from uavfire.fileio import ZIP_ERRORS, MiB, open_npz, read_json
+from uavfire.fileio import ZIP_ERRORS, MiB, open_npz, read_input_bytes, read_json
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
@@ -31,7 +31,9 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     pointer = Path(run_dir) / "checkpoints" / "LATEST"
     if not pointer.is_file():
         return None
-    name = pointer.read_bytes().decode("utf-8", errors="replace").strip()
+    name = (
+        read_input_bytes(pointer, "checkpoint pointer", limit=4096).decode("utf-8", errors="replace").strip()
+    )
     if not re.fullmatch(r"ep-\d{5,}", name):
         raise ValueError(f"{pointer} is corrupt: it names {name[:40]!r}, not a checkpoint ep-NNNNN")
     folder = pointer.parent / name
