@@ -28,6 +28,7 @@ from uavfire.baselines import UNTRAINED
 from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
 from uavfire.errors import UserError
 from uavfire.evaluation import checkpoint_policy, evaluate, format_table, write_csv, write_json
+from uavfire.validation import check_seed
 
 __all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
 
@@ -54,8 +55,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-steps must be at least 1, got {args.max_steps}")
     if not 1 <= args.num_drones <= 16:
         raise UserError(f"--num-drones must be in 1..16, got {args.num_drones}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_seed("--seed", args.seed)  # 0..2**32-1, as train's (uavfire.validation.SEED)
     check_recipe_argument(args)
     from uavfire.outputs import check_output_file
 

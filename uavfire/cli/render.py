@@ -93,6 +93,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     from uavfire.errors import UserError
     from uavfire.outputs import check_output_file
     from uavfire.scenarios import get_scenario
+    from uavfire.validation import check_seed
 
     get_scenario(args.scenario)
     if args.out.suffix.lower() != ".mp4":
@@ -110,8 +111,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     if args.width % 2 or args.height % 2:
         size = f"{args.width} x {args.height}"
         raise UserError(f"--width and --height must be even (H.264 yuv420p), got {size}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_seed("--seed", args.seed)  # 0..2**32-1, as train's (uavfire.validation.SEED)
     check_recipe_argument(args)
     check_output_file(args.out, "--out")
 

@@ -21,6 +21,7 @@ from typing import Any
 from uavfire.baselines import BASELINES, UNTRAINED
 from uavfire.fileio import check_input_file, read_yaml_file
 from uavfire.reward import COMPONENTS
+from uavfire.validation import check_seed
 
 BASELINE_CONFIG = "baseline"
 CONFIGS = (BASELINE_CONFIG,) + tuple(f"no_{name}" for name in COMPONENTS)
@@ -171,6 +172,7 @@ class SweepSpec:
                 raise ValueError(f"{name} must be an integer, got {value!r}")
         if self.eval_episodes < 1 or self.max_failures < 0 or self.eval_seed < 0:
             raise ValueError("eval_episodes must be >= 1, max_failures and eval_seed >= 0")
+        check_seed("eval_seed", self.eval_seed)
         baselines = (self.baselines,) if isinstance(self.baselines, str) else tuple(self.baselines)
         unknown = sorted(set(baselines) - {*BASELINES, UNTRAINED})
         if unknown:

@@ -18,6 +18,7 @@ from uavfire.validation import (
     NON_NEGATIVE,
     POSITIVE,
     PROBABILITY,
+    SEED,
     Choice,
     Flag,
     Integer,
@@ -177,7 +178,7 @@ RULES: dict[str, object] = {
     "validation_episodes": Integer(1, 1_000_000),
     "validation_seed": Integer(0, 2**31 - 1),
     **_integers(0, MAX_COUNT, "learning_starts", "gradient_steps", "min_updates_per_episode"),
-    "seed": Integer(0, 2**32 - 1),  # numpy.random.seed, which SB3 calls, takes no more
+    "seed": SEED,  # 0..2**32-1: numpy.random.seed, which SB3 calls, takes no more
     "num_envs": Integer(1, 64),
     "num_drones": Integer(1, 16),
     "torch_threads": Integer(1, 256),

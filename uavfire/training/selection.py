@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from uavfire.fileio import atomic_write_text
+from uavfire.validation import MAX_SEED
 
 VALIDATION_CSV = "validation.csv"
 BEST_MODEL = "best.zip"
@@ -184,6 +185,8 @@ def select_best(
     episodes = config.validation_episodes if episodes is None else episodes
     seed = config.validation_seed if seed is None else seed
     every = config.validation_every if every is None else every
+    if isinstance(seed, int) and seed > MAX_SEED:
+        raise UserError(f"validation seed must be <= {MAX_SEED}, got {seed}")
     for name, value, low in (("episodes", episodes, 1), ("seed", seed, 0), ("every", every, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UserError(f"validation {name} must be an integer of at least {low}, got {value!r}")

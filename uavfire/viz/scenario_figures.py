@@ -148,6 +148,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     from uavfire.errors import UserError
     from uavfire.outputs import check_output_dir
     from uavfire.scenarios import get_scenario
+    from uavfire.validation import check_seed
 
     rows, columns = SHEET_LAYOUT
     for scenario in args.scenarios or ():
@@ -162,8 +163,7 @@ def check_arguments(args: argparse.Namespace) -> None:
             raise UserError(f"{flag} must be 16..8192 pixels, got {value}")
     if not 1 <= args.num_drones <= 16:
         raise UserError(f"--num-drones must be 1..16, got {args.num_drones}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_seed("--seed", args.seed)  # 0..2**32-1, as train's (uavfire.validation.SEED)
     try:
         check_output_dir(args.out, "--out")
     except ValueError as error:
