@@ -90,7 +90,7 @@ from uavfire.dynamics import load_dynamics
 from uavfire.reward import RewardConfig, reward_fields
 from uavfire.scenarios import Scenario, get_scenario, scenario_fields
 from uavfire.scene import ArenaPhysics, SceneSpec
-from uavfire.task import FireMonitoringTask, TaskConfig, task_fields
+from uavfire.task import FireMonitoringTask, TaskConfig, action_array, task_fields
 
 RENDER_MODES = ("rgb_array",)
 
@@ -334,7 +334,9 @@ class FireParallelEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions missing for agents {missing}")
-        batch = np.stack([np.asarray(actions[a], dtype=np.float64).reshape(3) for a in self.possible_agents])
+        batch = np.stack(
+            [action_array(actions[a], (3,), f"the action of agent {a!r}") for a in self.possible_agents]
+        )
         obs, rewards, terminated, truncated, infos = self.core.step(batch)
         out = (
             self._per_agent(obs),
@@ -388,9 +390,9 @@ class TeamEnv(gym.Env):
         return obs.reshape(-1), self._team_info(infos)
 
     def step(self, action: np.ndarray):
-        obs, rewards, terminated, truncated, infos = self.core.step(
-            np.asarray(action, dtype=np.float64).reshape(self.core.num_drones, 3)
-        )
+        shape = (self.core.num_drones * 3,)
+        team = action_array(action, shape, f"TeamEnv's action (3 per drone, {self.core.num_drones} drones)")
+        obs, rewards, terminated, truncated, infos = self.core.step(team.reshape(self.core.num_drones, 3))
         return obs.reshape(-1), float(rewards.sum()), terminated, truncated, self._team_info(infos)
 
     @staticmethod

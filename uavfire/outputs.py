@@ -71,3 +71,43 @@ def make_parent(path: str | os.PathLike[str]) -> Path:
     except OSError as error:
         raise ValueError(f"cannot create {str(path.parent)!r}: {error.strerror or error}") from None
     return path
+
+
+def out_folder_argument(text: str) -> Path:
+    """The argparse ``type`` of a ``--out`` folder that a command fills (a run, a sweep):
+    neither empty nor the current folder, which would scatter the command's files among
+    the user's."""
+    import argparse
+
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty: it would write into the current folder; name a folder")
+    if Path(text) == Path("."):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is the current folder; name a folder of its own, such as runs/NAME"
+        )
+    return Path(text)
+
+
+IGNORED_ENTRIES = frozenset({".lock"})
+"""Entries a command's failed start may leave in a folder that existed before it."""
+
+
+def check_fresh_folder(
+    path: str | os.PathLike[str], what: str, *, markers: tuple[str, ...], command: str
+) -> None:
+    """Refuse (``ValueError``) an existing folder that holds files but none of ``markers``
+    (what a folder of ``command`` always holds): a user's folder, which a run would mix its
+    files into.  A missing or empty folder passes.  Nothing is written."""
+    path = Path(path)
+    if not path.is_dir() or any(os.path.lexists(path / marker) for marker in markers):
+        return
+    try:
+        entries = sorted(entry.name for entry in path.iterdir() if entry.name not in IGNORED_ENTRIES)
+    except OSError as error:
+        raise ValueError(f"{what} {str(path)!r}: cannot list it: {error.strerror or error}") from None
+    if entries:
+        listed = ", ".join(repr(name) for name in entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ValueError(
+            f"{what} {str(path)!r} holds other files ({listed}) and is not a folder of {command}: "
+            "name a new or empty folder"
+        )

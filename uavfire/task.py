@@ -19,7 +19,23 @@ from uavfire.fire import FireField
 from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs, row_norms
 from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
-from uavfire.validation import LENGTH, Choice, Flag, Integer, Number, check_fields
+from uavfire.validation import LENGTH, Choice, Flag, Integer, Number, check_fields, shown
+
+
+def action_array(value, shape: tuple[int, ...], who: str) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` (any array of as many numbers is reshaped,
+    as numpy would); else a ``ValueError`` naming ``who`` (the agent or the env) and the
+    shape it needs, instead of numpy's reshape message."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{who} must be numbers of shape {shape} (vx, vy, vz in [-1, 1]), got {shown(value)}"
+        ) from None
+    if array.size != int(np.prod(shape)):
+        raise ValueError(f"{who} must have shape {shape} (vx, vy, vz in [-1, 1]), got shape {array.shape}")
+    return array.reshape(shape)
+
 
 CURRICULUM_LEVELS = obs_layout.CURRICULUM_LEVELS
 BOUNDS = ("geofence", "solid")
@@ -231,7 +247,7 @@ class FireMonitoringTask:
 
     def before_step(self, actions: np.ndarray, physics: ArenaPhysics) -> np.ndarray:
         """Validate and clip actions; returns the velocity setpoints (N, 3) in m/s."""
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_drones, 3)
+        actions = action_array(actions, (self.num_drones, 3), "FireTeamEnv.step: actions (one row per drone)")
         if not np.isfinite(actions).all():
             raise ValueError(f"actions must be finite, got {actions.tolist()}")
         self.actions = actions.clip(-1.0, 1.0)

@@ -13,10 +13,12 @@ skips finished trials and resumes interrupted ones (``uavfire.sweep.runner``).
 from __future__ import annotations
 
 import argparse
+import signal
 from pathlib import Path
 from typing import Any
 
-from uavfire.errors import UserError
+from uavfire.errors import Interrupted, UserError
+from uavfire.outputs import check_fresh_folder, out_folder_argument
 
 TRAIN_FLAGS = {  # flag attribute → TrainConfig field
     "episodes": "episodes",
@@ -44,7 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learning-starts", type=int, help="random warm-up transitions (default 20000)")
     parser.add_argument("--eval-episodes", type=int, help="evaluation episodes per trial (default 500)")
     parser.add_argument("--eval-seed", type=int, help="evaluation episode k uses seed S + k (default 1000)")
-    parser.add_argument("--out", type=Path, required=True, help="sweep folder (rerun with it to resume)")
+    parser.add_argument(
+        "--out",
+        type=out_folder_argument,
+        required=True,
+        help="sweep folder, new or empty or an earlier sweep's (rerun with it to resume)",
+    )
     parser.add_argument(
         "--address", help="an existing Ray cluster: auto or ray://HOST:PORT (default: local Ray)"
     )
@@ -92,6 +99,7 @@ def resolve(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     spec = resolve(args)
+    check_fresh_folder(args.out, "--out", markers=("sweep.json",), command="uavfire sweep")
     try:
         import ray  # noqa: F401
         from ray import tune  # noqa: F401
@@ -102,4 +110,9 @@ def run(args: argparse.Namespace) -> int:
     report = run_sweep(spec, args.out, address=args.address, num_cpus=args.num_cpus)
     for path in report.written:
         print(path)
-    return 1 if report.failed or report.unfinished else 0
+    if report.unfinished:  # Ray Tune stops its trials on Ctrl-C and returns: say so as a signal would
+        raise Interrupted(
+            f"interrupted: {len(report.unfinished)} job(s) unfinished; rerun the same command to resume",
+            signal.SIGINT,
+        )
+    return 1 if report.failed else 0

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from uavfire.errors import UserError
-from uavfire.outputs import check_output_dir
+from uavfire.outputs import check_fresh_folder, check_output_dir, out_folder_argument
 from uavfire.training.checkpoints import RunLock, latest_checkpoint
 from uavfire.training.config import DEVICES, TrainConfig, from_mapping, load_yaml
 from uavfire.training.trainer import Trainer
@@ -31,7 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--learning-starts", type=int, default=None, help="random warm-up transitions (default 20000)"
     )
     parser.add_argument("--seed", type=int, default=None, help="seed (default 0)")
-    parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<scenario>-<time>)")
+    parser.add_argument(
+        "--out",
+        type=out_folder_argument,
+        default=None,
+        help="run folder, new or empty (default runs/<scenario>-<time>)",
+    )
     parser.add_argument("--config", type=Path, default=None, help="YAML file of TrainConfig overrides")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--device", choices=DEVICES, default=None, help="torch device (default auto)")
@@ -100,9 +105,12 @@ def resolve(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
     _refuse_if_running(Path(run_dir))
     if (run_dir / "metrics.csv").exists() or (run_dir / "checkpoints").exists():
         raise UserError(f"{run_dir} already holds a run: pass --resume to continue it, or another --out")
+    check_fresh_folder(run_dir, "--out", markers=RUN_MARKERS, command="uavfire train")
     return config, Path(run_dir), False
 
 
+RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")
+"""What a run folder holds from its start on (a folder without them is not a run)."""
 RESUMABLE = ("episodes", "video", "checkpoint_every")
 """Config fields a resumed run may change."""
 
