@@ -10,7 +10,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from uavfire.fileio import atomic_write_text
+from uavfire.fileio import atomic_write_text, open_input
 from uavfire.reward import TERMS
 
 METRIC_COLUMNS = (
@@ -55,11 +55,18 @@ def metrics_row(episode: int, summary: Any, losses: dict[str, float], timesteps:
     return row
 
 
+def _open_csv(path: Path) -> io.TextIOWrapper:
+    """A run's ``metrics.csv`` for reading: a regular file, capped (``uavfire.fileio``)."""
+    return io.TextIOWrapper(
+        open_input(path, "metrics", limit="csv"), encoding="utf-8", errors="replace", newline=""
+    )
+
+
 def recent_rows(path: Path, count: int) -> list[dict[str, str]]:
     """The last ``count`` rows of a ``metrics.csv`` (none when it does not exist)."""
     if not path.exists():
         return []
-    with open(path, newline="") as handle:
+    with _open_csv(path) as handle:
         return list(deque(csv.DictReader(handle), maxlen=count))
 
 
@@ -81,7 +88,7 @@ def truncate_metrics(path: Path, episode: int) -> int:
     rows: list[dict[str, str]] = []
     torn = 0
     if path.exists():
-        with open(path, newline="") as handle:
+        with _open_csv(path) as handle:
             for row in csv.DictReader(handle):
                 if not _whole(row):
                     torn += 1

@@ -44,7 +44,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from uavfire.fileio import atomic_write_text
+from uavfire.fileio import atomic_write_text, open_input, read_json
 from uavfire.validation import MAX_SEED
 
 VALIDATION_CSV = "validation.csv"
@@ -112,9 +112,9 @@ def read_rows(run_dir: Path) -> list[dict[str, Any]]:
     """The rows of ``RUN/validation.csv`` (none if it is missing or not ours)."""
     path = Path(run_dir) / VALIDATION_CSV
     try:
-        with open(path, newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except (OSError, csv.Error, UnicodeDecodeError):
+        with open_input(path, "validation table", limit="csv") as handle:
+            rows = list(csv.DictReader(io.TextIOWrapper(handle, encoding="utf-8", newline="")))
+    except (OSError, ValueError, csv.Error):  # missing, not a regular file, too large, not UTF-8
         return []
     typed = []
     for row in rows:
@@ -134,7 +134,11 @@ def read_rows(run_dir: Path) -> list[dict[str, Any]]:
 
 
 def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    digest = hashlib.sha256()
+    with open_input(path, "model", limit="model") as handle:  # streamed: a regular file, capped
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 def _write_rows(run_dir: Path, rows: list[dict[str, Any]]) -> None:
@@ -277,7 +281,7 @@ def read_best(run_dir: str | Path) -> dict[str, Any] | None:
     """``models/best.json`` of a run, if it is there and names a model that is there."""
     models = Path(run_dir) / "models"
     try:
-        record = json.loads((models / BEST_RECORD).read_text())
+        record = read_json(models / BEST_RECORD, "model choice")
     except (OSError, ValueError):
         return None
     if not isinstance(record, dict) or not (models / BEST_MODEL).is_file():

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from uavfire.fileio import LIMITS, ZIP_ERRORS, InputFileError, open_input, open_npz
+
 WINDOW = 20  # paper: 20-episode moving average and success window
 
 
@@ -38,11 +40,14 @@ def _load_metrics(run_dir: Path):
     if not path.is_file():
         raise FileNotFoundError(f"no metrics.csv in {run_dir}: not a training run folder")
     try:  # a junk file is a one-line error (pandas' parse errors are ValueErrors)
-        frame = pd.read_csv(path)
+        with open_input(path, "metrics", limit="csv") as handle:  # a regular file, capped
+            frame = pd.read_csv(handle)
         missing = [name for name in FIGURE_COLUMNS if name not in frame.columns]
         if missing:
             raise ValueError(f"no column(s) {missing}")
         frame[list(FIGURE_COLUMNS)] = frame[list(FIGURE_COLUMNS)].apply(pd.to_numeric)
+    except InputFileError:
+        raise
     except ValueError as error:
         reason = " ".join(str(error).split())[:120]
         raise ValueError(f"{path} is not the metrics.csv of a uavfire run: {reason}") from None
@@ -146,19 +151,29 @@ def plot_trajectories(run_dir: Path, path: Path) -> Path:
     blues, reds = plt.get_cmap("Blues"), plt.get_cmap("Reds")
     arena = np.array([20.0, 10.0])
     for order, file in enumerate(files):
-        with np.load(file) as data:
-            positions = data["positions"]
-            arena = data["arena_size"][:2]
-            shade = 0.35 + 0.6 * (order + 1) / len(files)
-            if order == len(files) - 1:
-                for centre in data["fire_centers"]:
-                    axis.add_patch(Circle(centre, float(data["fire_radius"]), color="orange", alpha=0.6))
-            for drone in range(positions.shape[1]):
-                left = positions[0, drone, 0] < arena[0] / 2
-                colour = (blues if left else reds)(shade)
-                label = f"episode {int(data['episode'])}" if drone == 0 else None
-                axis.plot(positions[:, drone, 0], positions[:, drone, 1], color=colour, lw=1.0, label=label)
-                axis.plot(*positions[0, drone, :2], "o", color=colour, ms=3)
+        try:
+            with open_npz(file, "trajectory", limit="npz", entry_limit=LIMITS["npz"]) as data:
+                positions = data["positions"]
+                arena = data["arena_size"][:2]
+                shade = 0.35 + 0.6 * (order + 1) / len(files)
+                if order == len(files) - 1:
+                    for centre in data["fire_centers"]:
+                        axis.add_patch(Circle(centre, float(data["fire_radius"]), color="orange", alpha=0.6))
+                for drone in range(positions.shape[1]):
+                    left = positions[0, drone, 0] < arena[0] / 2
+                    colour = (blues if left else reds)(shade)
+                    label = f"episode {int(data['episode'])}" if drone == 0 else None
+                    axis.plot(
+                        positions[:, drone, 0], positions[:, drone, 1], color=colour, lw=1.0, label=label
+                    )
+                    axis.plot(*positions[0, drone, :2], "o", color=colour, ms=3)
+        except InputFileError:
+            raise
+        except (*ZIP_ERRORS, KeyError, IndexError, TypeError, ValueError) as error:
+            plt.close(figure)
+            raise InputFileError(
+                f"trajectory {str(file)!r} is damaged: {type(error).__name__}: {error}"
+            ) from None
     axis.set_xlim(0, arena[0])
     axis.set_ylim(0, arena[1])
     axis.set_aspect("equal")
