@@ -284,7 +284,7 @@ def test_overrides_are_checked_where_they_are_declared():
 
     with pytest.raises(ValueError, match="fire_radius must be a finite number > 0 and <= 5, got inf"):
         get_scenario(1).with_overrides(fire_radius=float("inf"))
-    with pytest.raises(ValueError, match="sensor_range must be a finite number >= 0, got -3"):
+    with pytest.raises(ValueError, match="sensor_range must be a finite number >= 0 and <= 1000, got -3"):
         TaskConfig(sensor_range=-3)
     with pytest.raises(ValueError, match="curriculum_level must be an integer >= 1 and <= 5, got True"):
         TaskConfig(curriculum_level=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,7 @@ LOWER_IS_BETTER = frozenset({"distance_to_fire_mean"})
 
 def _settings(out: Path) -> dict[str, Any]:
     path = out / "sweep.json"
-    if not path.is_file():
+    if not os.path.lexists(path):  # anything else there is read_json's to refuse, saying what it is
         raise FileNotFoundError(f"no sweep.json in {out}: not a sweep folder")
     settings = read_json(path, "sweep settings")  # a torn file is refused, naming it
     keys = ("eval_episodes", "eval_seed")

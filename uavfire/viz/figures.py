@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,7 @@ def _load_metrics(run_dir: Path):
     import pandas as pd
 
     path = run_dir / "metrics.csv"
-    if not path.is_file():
+    if not os.path.lexists(path):  # anything else there is open_input's to refuse, saying what it is
         raise FileNotFoundError(f"no metrics.csv in {run_dir}: not a training run folder")
     try:  # a junk file is a one-line error (pandas' parse errors are ValueErrors)
         with open_input(path, "metrics", limit="csv") as handle:  # a regular file, capped
