@@ -471,3 +471,65 @@ def test_env_overrides_are_refused_in_one_line_or_work(scenario, overrides):
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rewards))
     finally:
         env.close()
+
+
+SPEC_VALUES = {
+    "scenarios": mostly(st.sampled_from([[6], "6", "1-6", 6]), HOSTILE),
+    "seeds": mostly(st.sampled_from([1, 2, "0-1", [3]]), HOSTILE),
+    "configs": mostly(st.sampled_from(["baseline", ["baseline", "no_discovery"]]), HOSTILE),
+    "train_config": mostly(
+        st.sampled_from(["c.yaml", "c{scenario}.yaml"]),
+        st.sampled_from(["{0}", "{scenario.__class__}", "{}", "}", "missing{scenario}.yaml", "/dev/zero"]),
+    ),
+    "train": mostly(st.fixed_dictionaries({"episodes": st.integers(1, 3)}), CONFIGS),
+    "eval_episodes": mostly(st.integers(1, 3), HOSTILE),
+    "eval_seed": mostly(st.integers(0, 3), NUMBERS),
+    "baselines": mostly(st.sampled_from([[], ["random"], ["orbit", "untrained"]]), HOSTILE),
+    "cpus_per_trial": mostly(st.sampled_from([1, 0.5]), NUMBERS),
+    "max_failures": mostly(st.integers(0, 2), NUMBERS),
+}
+SPECS = st.one_of(
+    st.lists(
+        mostly(st.sampled_from(sorted(SPEC_VALUES)), st.text(max_size=8)), unique=True, max_size=5
+    ).flatmap(lambda names: st.fixed_dictionaries({n: SPEC_VALUES.get(n, HOSTILE) for n in names})),
+    HOSTILE,
+)
+SWEEP_FLAGS = {
+    "--scenarios": mostly(st.sampled_from(["6", "5-6"]), st.sampled_from(["0", "7", "x", "", "6-1"])),
+    "--seeds": mostly(st.sampled_from(["1", "0-1"]), st.sampled_from(["0", "-1", "x", ""])),
+    "--configs": mostly(st.just("baseline"), st.sampled_from(["all", "no_wind", ""])),
+    "--episodes": INTEGER_ARGS,
+    "--max-steps": INTEGER_ARGS,
+    "--eval-episodes": INTEGER_ARGS,
+    "--eval-seed": INTEGER_ARGS,
+    "--num-cpus": INTEGER_ARGS,
+    "--cpus-per-trial": mostly(st.sampled_from(["1", "0.5"]), st.sampled_from(["0", "-1", "nan", "x"])),
+    "--out": mostly(
+        st.sampled_from(["path:fresh", "path:adir"]), st.one_of(PATH_ARG, st.sampled_from(["", "."]))
+    ),
+    "--no-baselines": None,
+}
+
+
+@FUZZ
+@given(flags=_flags(SWEEP_FLAGS), spec=st.one_of(st.none(), SPECS, RAW_FILES))
+def test_sweep_flags_and_specs(stopped, trained, monkeypatch, flags, spec):
+    """``uavfire sweep`` stopped where Ray would start: every spec and flag is refused in one
+    line or validated, and nothing is left behind."""
+    import uavfire.sweep.runner
+
+    monkeypatch.setattr(uavfire.sweep.runner, "run_sweep", _stop)
+    with tempfile.TemporaryDirectory() as scratch:
+        paths = Paths(Path(scratch), trained)
+        (Path(scratch) / "c.yaml").write_text("episodes: 2\n")
+        (Path(scratch) / "c6.yaml").write_text("episodes: 2\n")
+        argv = ["sweep", *_with_paths(flags, paths)]
+        if "--out" not in argv:
+            argv += ["--out", paths("fresh")]
+        if spec is not None:
+            text = spec if isinstance(spec, bytes) else yaml.safe_dump(spec).encode()
+            (Path(scratch) / "s.yaml").write_bytes(text)
+            argv += ["--spec", str(Path(scratch) / "s.yaml")]
+        before = paths.snapshot()
+        assert_clean(run_cli(argv), argv)
+        assert paths.snapshot() == before, (argv, paths.snapshot() ^ before)
