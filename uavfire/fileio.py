@@ -257,7 +257,9 @@ def open_zip(
         try:
             archive = zipfile.ZipFile(handle)
         except (*ZIP_ERRORS, ValueError) as error:
-            raise InputFileError(f"{shown} is not a zip file (truncated or damaged?): {error}") from None
+            raise InputFileError(
+                f"cannot read {shown}: not a zip file (truncated or damaged?): {error}"
+            ) from None
         with archive:
             entries = archive.infolist()
             if len(entries) > MAX_ZIP_ENTRIES:
