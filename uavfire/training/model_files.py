@@ -63,6 +63,9 @@ def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None
             heuristics=c.ape2_heuristics,
             search=c.ape2_search,
         ),
+        distill=c.actor_distill,
+        distill_q_weight=c.actor_q_weight,
+        actor_episode_share=c.actor_episode_share,
         learning_rate=c.learning_rate,
         buffer_size=c.buffer_size if buffer_size is None else buffer_size,
         learning_starts=c.learning_starts,
@@ -232,9 +235,11 @@ def load_team_policy(
     env_overrides: dict[str, Any] | None = None,
     device: str = "cpu",
     trust_pickle: bool = False,
+    selection: str | None = None,
 ):
-    """The deterministic team policy (``uavfire.agents.policy.team_policy``) of the model at
-    ``path``, acting in an env with ``env_overrides`` (default: :func:`trained_env_overrides`).
+    """The deterministic team policy (``uavfire.agents.policy.team_policy``, with its
+    ``selection``) of the model at ``path``, acting in an env with ``env_overrides``
+    (default: :func:`trained_env_overrides`).
 
     A missing file is ``FileNotFoundError``; an unreadable one, or one that could only be
     loaded by unpickling (no ``uavfire.json``, no run folder) without ``trust_pickle``, is
@@ -267,6 +272,8 @@ def load_team_policy(
         # config.yaml) is held to the spec its config builds: the check is never skipped.
         spec = read_observation_spec(path) or getattr(env, "observation_spec", None)
     try:
-        return team_policy(model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec)
+        return team_policy(
+            model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec, selection=selection
+        )
     except ValueError as error:
         raise ValueError(f"model {str(path)!r}: {error}") from None
