@@ -43,6 +43,7 @@ from uavfire.evaluation import (
     write_csv,
     write_json,
 )
+from uavfire.validation import check_seed
 
 MAX_WORKERS = 64
 
@@ -79,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-steps must be at least 1, got {args.max_steps}")
     if not 1 <= args.num_drones <= 16:
         raise UserError(f"--num-drones must be in 1..16, got {args.num_drones}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    check_seed("--seed", args.seed)  # 0..2**32-1, as train's (uavfire.validation.SEED)
     check_recipe_argument(args)
     from uavfire.outputs import check_output_file
 
