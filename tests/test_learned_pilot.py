@@ -164,7 +164,11 @@ def test_selection_actor_and_ape2_both_run_and_differ(tiny_model: Path, tmp_path
     ],
 )
 def test_bad_selection_is_one_line(extra: list[str], message: str, capsys):
-    assert main(["eval", "--scenario", "6", "--episodes", "1", *extra]) == 2
+    try:
+        status = main(["eval", "--scenario", "6", "--episodes", "1", *extra])
+    except SystemExit as stop:  # argparse's own errors
+        status = stop.code
+    assert status == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
 

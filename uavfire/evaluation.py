@@ -219,6 +219,7 @@ def evaluate_in_workers(
         )
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
     import numpy as np
     from tqdm import tqdm
@@ -241,7 +242,13 @@ def evaluate_in_workers(
         ) as pool:
             futures = [pool.submit(_worker_block, start, min(start + block, episodes)) for start in starts]
             for future in futures:
-                block_rows, block_counts, selection = future.result()
+                try:
+                    block_rows, block_counts, selection = future.result()
+                except BrokenProcessPool:
+                    raise ChildProcessError(
+                        "an evaluation worker process died (out of memory, or killed); "
+                        "rerun with fewer --workers, or --workers 1"
+                    ) from None
                 rows.extend(block_rows)
                 if block_counts is not None:
                     counts = block_counts if counts is None else counts + block_counts
