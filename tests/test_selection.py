@@ -91,8 +91,11 @@ def test_select_reruns_only_what_changed(run: Path, monkeypatch, capsys):
     assert main(["select", str(run), "--every", "2", "--episodes", "2"]) == 0
     assert calls == []
     assert main(["select", str(run), "--every", "4", "--episodes", "3"]) == 0
-    assert calls == ["ep-00004.zip", "ep-00005.zip"]
-    assert [r["model"] for r in read(run / "validation.csv")] == ["ep-00004.zip", "ep-00005.zip"]
+    # each model twice: under APE2 selection, then its actor alone (the run distils APE2's choice)
+    assert calls == ["ep-00004.zip", "ep-00004.zip", "ep-00005.zip", "ep-00005.zip"]
+    rows = read(run / "validation.csv")
+    assert [r["model"] for r in rows] == ["ep-00004.zip", "ep-00005.zip"]
+    assert all(0.0 <= float(r["actor_success_rate"]) <= 1.0 for r in rows)
     assert "uavfire eval --scenario 6 --checkpoint" in capsys.readouterr().out
     # the chosen file is a model uavfire eval takes as it is
     out = run / "eval.json"

@@ -58,12 +58,23 @@ METRICS = (
     "distance_to_fire_mean",
     "episode_length_mean",
 )
-COLUMNS = ("episode", "model", "sha256", "episodes", "seed", *METRICS)
-RANKING = ("success_rate", "no_avoidable_crash_rate", "fires_seen_mean", "cells_viewed_mean", "episode")
-"""Columns compared in turn, highest wins."""
+ACTOR_METRICS = ("actor_success_rate", "actor_no_avoidable_crash_rate")
+"""The same model's actor flying alone (``--selection actor``): measured for a run whose actor
+learns to fly alone (``actor_distill`` > 0), empty otherwise."""
+COLUMNS = ("episode", "model", "sha256", "episodes", "seed", *METRICS, *ACTOR_METRICS)
+RANKING = (
+    "success_rate",
+    "no_avoidable_crash_rate",
+    *ACTOR_METRICS,
+    "fires_seen_mean",
+    "cells_viewed_mean",
+    "episode",
+)
+"""Columns compared in turn, highest wins (an empty one ties)."""
 RULE = (
     "among trained models (at least one gradient step), highest success rate, then "
-    "no-avoidable-crash rate, fires seen, cells viewed, later episode"
+    "no-avoidable-crash rate, the actor's own success and no-avoidable-crash rates (a learned "
+    "pilot's run), fires seen, cells viewed, later episode"
 )
 
 
@@ -118,14 +129,17 @@ def read_rows(run_dir: Path) -> list[dict[str, Any]]:
         return []
     typed = []
     for row in rows:
-        if not set(COLUMNS) <= set(row):
+        if not set(COLUMNS) - set(ACTOR_METRICS) <= set(row):  # files before ACTOR_METRICS lack them
             continue
         try:
             typed.append(
                 {
                     **{key: row[key] for key in ("model", "sha256")},
                     **{key: int(row[key]) for key in ("episode", "episodes", "seed")},
-                    **{key: float(row[key]) if row[key] != "" else "" for key in METRICS},
+                    **{
+                        key: float(row[key]) if row.get(key, "") != "" else ""
+                        for key in (*METRICS, *ACTOR_METRICS)
+                    },
                 }
             )
         except ValueError:
@@ -149,8 +163,11 @@ def _write_rows(run_dir: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write_text(Path(run_dir) / VALIDATION_CSV, buffer.getvalue())
 
 
-def validation_row(summary: dict[str, Any], episode: int, path: Path, sha256: str) -> dict[str, Any]:
-    """A row of ``validation.csv`` from an evaluation summary (``uavfire.evaluation``)."""
+def validation_row(
+    summary: dict[str, Any], episode: int, path: Path, sha256: str, actor: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """A row of ``validation.csv`` from an evaluation summary (``uavfire.evaluation``) and, when
+    measured, the summary of the same model's actor alone on the same episodes."""
     row: dict[str, Any] = {
         "episode": episode,
         "model": Path(path).name,
@@ -163,6 +180,8 @@ def validation_row(summary: dict[str, Any], episode: int, path: Path, sha256: st
     for name in ("fires_seen", "cells_viewed", "distance_to_fire", "episode_length"):
         mean = summary[name]["mean"]
         row[f"{name}_mean"] = "" if mean is None else mean
+    for column in ACTOR_METRICS:
+        row[column] = "" if actor is None else actor[column.removeprefix("actor_")]
     return row
 
 
@@ -201,10 +220,12 @@ def select_best(
     done = {row["model"]: row for row in read_rows(run_dir)}
     rows: list[dict[str, Any]] = []
     todo = []
+    alone = bool(getattr(config, "actor_distill", 0.0)) and config.ape2
     for episode, path in models:
         digest = _sha256(path)
         row = done.get(path.name)
-        if row and (row["sha256"], row["episodes"], row["seed"]) == (digest, episodes, seed):
+        measured = row and (not alone or row.get("actor_success_rate", "") != "")
+        if measured and (row["sha256"], row["episodes"], row["seed"]) == (digest, episodes, seed):
             rows.append(row)
         else:
             todo.append((episode, path, digest))
@@ -215,20 +236,27 @@ def select_best(
     bar.set_description("validating")
     try:
         for episode, path, digest in todo:
-            factory, overrides = checkpoint_policy(
-                path, config.scenario, num_drones=config.num_drones, max_steps=config.max_steps
-            )
-            summary, _ = evaluate(
-                config.scenario,
-                factory,
-                episodes=episodes,
-                seed=seed,
-                num_drones=config.num_drones,
-                overrides=overrides,
-                progress=False,
-                label=path.name,
-            )
-            rows.append(validation_row(summary, episode, path, digest))
+            summaries = []
+            for selection in (None, "actor") if alone else (None,):
+                factory, overrides = checkpoint_policy(
+                    path,
+                    config.scenario,
+                    num_drones=config.num_drones,
+                    max_steps=config.max_steps,
+                    selection=selection,
+                )
+                summary, _ = evaluate(
+                    config.scenario,
+                    factory,
+                    episodes=episodes,
+                    seed=seed,
+                    num_drones=config.num_drones,
+                    overrides=overrides,
+                    progress=False,
+                    label=path.name,
+                )
+                summaries.append(summary)
+            rows.append(validation_row(summaries[0], episode, path, digest, *summaries[1:]))
             _write_rows(run_dir, rows)  # after each model: a kill loses at most the one under way
             bar.update(1)
             bar.set_postfix(best=max(rows, key=rank_key)["model"], refresh=False)
