@@ -28,8 +28,19 @@ SUMMARY_KEYS = {
     "cells_viewed",
     "distance_to_fire",
     "episode_length",
+    "nearest_distance_to_fire",
+    "watched_fraction",
+    "coverage_curve",
 }
-STATISTICS = ("fires_seen", "cells_visited", "cells_viewed", "distance_to_fire", "episode_length")
+STATISTICS = (
+    "fires_seen",
+    "cells_visited",
+    "cells_viewed",
+    "distance_to_fire",
+    "episode_length",
+    "nearest_distance_to_fire",
+    "watched_fraction",
+)
 ROW_KEYS = [
     "episode",
     "seed",
@@ -41,6 +52,9 @@ ROW_KEYS = [
     "cells_viewed",
     "distance_to_fire",
     "reward",
+    "nearest_distance_to_fire",
+    "watched_fraction",
+    "coverage_curve",
 ]
 
 

@@ -234,6 +234,13 @@ class FireTeamEnv:
             "safety_margin": self.task.safety_margin,
         }
 
+    def known_fire_distances(self) -> np.ndarray:
+        """(N,) each drone's horizontal box-to-surface distance (m) to the nearest fire the team
+        knows (``inf`` while it knows none): what ``uavfire eval``'s team metrics read."""
+        task = self.task
+        surface = task.surface_distances(self.physics.drone_positions())
+        return np.where(task.known & task.fires.lit, surface, np.inf).min(axis=1)
+
     def set_curriculum_level(self, level: int) -> None:
         self.task.set_curriculum_level(level)
 

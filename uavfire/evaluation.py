@@ -10,6 +10,12 @@ An episode succeeds when it reaches the step limit without a crash and the team 
 fire (``uavfire.task.episode_success``).  ``no_avoidable_crash_rate``
 is the share of episodes that end without a "fire" or "boundary" crash (random crashes
 and truncations count as no avoidable crash).
+
+The team metrics (:func:`team_metrics`, from each step's state): ``nearest_distance_to_fire``,
+the smallest horizontal surface distance from any drone to any fire the team knows, averaged
+over the steps after its first sighting; ``watched_fraction``, the share of those steps with
+that distance ≤ d* + :data:`WATCH_TOLERANCE` (d*: the reward's ``optimal_distance``); and
+``coverage_curve``, the cells viewed after each :data:`COVERAGE_EVERY` steps.
 """
 
 from __future__ import annotations
@@ -37,6 +43,9 @@ ROW_FIELDS = (
     "cells_viewed",
     "distance_to_fire",
     "reward",
+    "nearest_distance_to_fire",
+    "watched_fraction",
+    "coverage_curve",
 )
 STATISTICS = {  # summary key → row column
     "fires_seen": "fires_seen",
@@ -44,8 +53,39 @@ STATISTICS = {  # summary key → row column
     "cells_viewed": "cells_viewed",
     "distance_to_fire": "distance_to_fire",
     "episode_length": "length",
+    "nearest_distance_to_fire": "nearest_distance_to_fire",
+    "watched_fraction": "watched_fraction",
 }
 LAST_CURRICULUM_LEVEL = 5
+WATCH_TOLERANCE = 0.5
+"""m beyond d* within which the nearest drone still counts as watching the fire."""
+COVERAGE_EVERY = 50
+"""Steps between the points of ``coverage_curve``."""
+
+
+def team_metrics(
+    known_distances: Any, cells_viewed: Any, optimal_distance: float, *, every: int = COVERAGE_EVERY
+) -> dict[str, Any]:
+    """One episode's team metrics from its per-step arrays: ``known_distances`` (T, N), each
+    drone's horizontal surface distance to the nearest fire the team knows after each step
+    (``inf`` while it knows none; known fires stay known and lit, so the finite steps are
+    those after the first sighting), and ``cells_viewed`` (T,), the team's cells viewed after
+    each step.  Returns ``nearest_distance_to_fire`` (mean over those steps of the nearest
+    drone's distance; nan without a sighting), ``watched_fraction`` (share of those steps
+    with it ≤ ``optimal_distance`` + :data:`WATCH_TOLERANCE`; nan without one) and
+    ``coverage_curve`` (cells viewed after steps ``every``, 2·``every``, … reached)."""
+    import numpy as np
+
+    distances = np.asarray(known_distances, dtype=np.float64)
+    nearest = distances.min(axis=1, initial=np.inf) if distances.ndim == 2 else distances
+    nearest = nearest[np.isfinite(nearest)]
+    viewed = np.asarray(cells_viewed)
+    watched = nearest <= optimal_distance + WATCH_TOLERANCE
+    return {
+        "nearest_distance_to_fire": float(nearest.mean()) if len(nearest) else float("nan"),
+        "watched_fraction": float(watched.mean()) if len(nearest) else float("nan"),
+        "coverage_curve": [int(v) for v in viewed[every - 1 :: every]],
+    }
 
 
 def checkpoint_policy(
@@ -310,6 +350,8 @@ def _run_episodes(
                 team.reset()
             reward = 0.0
             distances: list[float] = []
+            known: list[np.ndarray] = []
+            viewed: list[int] = []
             length = 0
             truncated = False
             while True:
@@ -318,6 +360,8 @@ def _run_episodes(
                 length += 1
                 reward += float(np.sum(rewards))
                 distances.extend(info["distance_to_fire"] for info in infos)
+                known.append(env.known_fire_distances())
+                viewed.append(infos[0]["tiles_viewed"])
                 if terminated or truncated:
                     break
             first = infos[0]
@@ -337,6 +381,7 @@ def _run_episodes(
                     "cells_viewed": int(first["tiles_viewed"]),
                     "distance_to_fire": float(np.mean(finite)) if finite else float("nan"),
                     "reward": reward,
+                    **team_metrics(known, viewed, env.reward_config.optimal_distance),
                 }
             )
             bar.set_postfix(success=f"{successes / (done + 1):.2f}", refresh=False)
@@ -365,13 +410,27 @@ def summarize(rows: list[dict[str, Any]], *, scenario: int, policy: str, seed: i
         "crash_causes": causes,
     }
     for key, column in STATISTICS.items():
-        values = np.array([row[column] for row in rows], dtype=np.float64)
+        values = np.array([row.get(column, math.nan) for row in rows], dtype=np.float64)
         values = values[np.isfinite(values)]
         if len(values):
             summary[key] = {"mean": float(values.mean()), "sd": float(values.std())}
         else:
             summary[key] = {"mean": None, "sd": None}
+    summary["coverage_curve"] = coverage_summary(rows)
     return summary
+
+
+def coverage_summary(rows: list[dict[str, Any]], every: int = COVERAGE_EVERY) -> dict[str, float]:
+    """Step → mean cells viewed after it (JSON keys: the step as text), up to the longest
+    episode's last point; an episode that ended before a point counts its final cells viewed
+    there (its team views no more).  Rows without a ``coverage_curve`` are left out."""
+    curves = [(row["coverage_curve"], row["cells_viewed"]) for row in rows if "coverage_curve" in row]
+    points = max((len(curve) for curve, _ in curves), default=0)
+    return {
+        str(every * (k + 1)): sum(curve[k] if k < len(curve) else final for curve, final in curves)
+        / len(curves)
+        for k in range(points)
+    }
 
 
 def format_table(summary: dict[str, Any]) -> str:
@@ -392,6 +451,9 @@ def format_table(summary: dict[str, Any]) -> str:
         else:
             value = f"{stat['mean']:.2f} ± {stat['sd']:.2f}"
         lines.append(f"  {key.replace('_', ' '):<24} {value}")
+    if summary.get("coverage_curve"):
+        curve = "  ".join(f"{step}: {value:.0f}" for step, value in summary["coverage_curve"].items())
+        lines.append(f"  {'cells viewed by step':<24} {curve}")
     if "selection" in summary:
         lines.append(f"  {'selection':<24} {summary['selection']}")
     if summary.get("candidate_shares"):
@@ -409,5 +471,7 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=ROW_FIELDS, lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    for row in rows:
+        curve = row.get("coverage_curve")
+        writer.writerow(row if curve is None else {**row, "coverage_curve": " ".join(map(str, curve))})
     atomic_write_text(path, buffer.getvalue())
