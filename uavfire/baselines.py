@@ -183,15 +183,23 @@ class DividedPolicy(_Geometry):
     CELL = 0.25  # m between the planning grid's nodes
     LOOKAHEAD = 1.5  # m along the path from the drone to its carrot
     REACHED = 0.5  # m from a lane end at which a sweeper moves on
+    ESCAPE_SPEED = 0.5  # m/s at which a drone inside STOP_CLEARANCE backs away from the fire
+    STUCK_MOTION = 0.05  # m a step below which the orbiting drone counts as held still
+    STUCK_STEPS = 3
 
     def __init__(self, env) -> None:
         super().__init__(env)
         self.num_drones = env.num_drones
         self.orbit = OrbitPolicy(env)
+        self.fence = env.task.fence  # the controller's geofence (low, high), or None
         shape = np.floor(self.arena[:2] / self.CELL).astype(int) + 1
         ix, iy = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
         self.shape = tuple(shape)
         self.nodes = np.stack([ix, iy], axis=-1).reshape(-1, 2) * self.CELL  # (M, 2) m
+        self.inside = np.ones(self.shape, dtype=bool)  # nodes the geofence lets a drone reach
+        if self.fence is not None:
+            low, high = self.fence[0][:2], self.fence[1][:2]
+            self.inside = ((self.nodes >= low) & (self.nodes <= high)).all(axis=1).reshape(self.shape)
         width, depth = self.arena[:2]
         count = int(np.ceil((width - 2 * self.MARGIN) / self.LANE - 1e-9)) + 1
         self.lanes = np.linspace(self.MARGIN, width - self.MARGIN, count)
@@ -202,8 +210,9 @@ class DividedPolicy(_Geometry):
         self.routes: dict[int, np.ndarray] = {}  # drawn at the episode's first step
         self.waypoint = np.zeros(self.num_drones, dtype=int)
         self.fires = np.zeros((0, 2))  # centres of every fire the team has seen this episode
-        self.free = np.ones(self.shape, dtype=bool)
-        self.fields: dict[int, np.ndarray] = {}  # waypoint index → path length to it (m)
+        self.free = self.inside.copy()
+        self.fields: dict[tuple[int, int], np.ndarray] = {}  # route point → path length to it (m)
+        self.side, self.stuck, self.last_position = 0, 0, None  # drone 0's orbit direction
 
     # ------------------------------------------------------------------ the team
     def __call__(self, observations: np.ndarray) -> np.ndarray:
@@ -214,13 +223,21 @@ class DividedPolicy(_Geometry):
         actions = np.zeros((len(observations), 3))
         for drone, position in enumerate(seen.position):
             if drone == 0:
-                velocity = self.orbit.velocity(0, position, seen.nearest_fire[0], seen.fire_known[0])
-                skip = self._nearest_fire_index(seen.nearest_fire[0]) if seen.fire_known[0] else None
+                velocity = self._orbit(position, seen.nearest_fire[0], seen.fire_known[0])
             else:
                 velocity = self._sweep(drone, position)
-                skip = None
-            actions[drone] = self.normalised(self._stop_short(position, velocity, skip))
+            actions[drone] = self.normalised(self._stop_short(position, velocity))
         return actions
+
+    def _orbit(self, position: np.ndarray, fire: np.ndarray, known: bool) -> np.ndarray:
+        """Drone 0's orbit velocity; it turns round when it has been held still
+        ``STUCK_STEPS`` steps on a fire (by the fence or a neighbouring fire)."""
+        moved = np.linalg.norm(position[:2] - self.last_position) if self.last_position is not None else 1.0
+        self.last_position = position[:2].copy()
+        self.stuck = self.stuck + 1 if known and moved < self.STUCK_MOTION else 0
+        if self.stuck >= self.STUCK_STEPS:
+            self.side, self.stuck = 1 - self.side, 0
+        return self.orbit.velocity(self.side, position, fire, known)  # side 0: as OrbitPolicy's drone 0
 
     def _remember(self, centres: np.ndarray) -> None:
         """Add the fires not seen before to the memory and block the grid around them."""
@@ -240,30 +257,52 @@ class DividedPolicy(_Geometry):
         offset = np.maximum(np.abs(points[:, None, :2] - fires[None, :, :2]) - self.box_half, 0.0)
         return np.sqrt((offset * offset).sum(axis=-1)) - self.fire_radius
 
-    def _nearest_fire_index(self, centre: np.ndarray) -> int | None:
-        if not len(self.fires):
-            return None
-        gaps = np.abs(self.fires - centre[:2]).sum(axis=1)
-        index = int(gaps.argmin())
-        return index if gaps[index] < 1e-3 else None
-
-    def _stop_short(self, position: np.ndarray, velocity: np.ndarray, skip: int | None) -> np.ndarray:
-        """``velocity`` with its closing speed on each remembered fire but ``skip`` capped at
-        the speed from which the drone stops ``STOP_CLEARANCE`` short of that fire's surface."""
+    def _stop_short(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """``velocity`` as the geofence will leave it, with its closing speed on each
+        remembered fire capped at :meth:`safe_speed` of the room left before
+        ``STOP_CLEARANCE`` from that fire's surface: first by turning the excess outward (the
+        drone slides past the fire), then, where the fence takes that back, by slowing down."""
+        velocity = self._fenced(position, velocity)
         if not len(self.fires):
             return velocity
         surface = self._surface(position[None], self.fires)[0]
+        near = np.flatnonzero(surface < 5.0)
+        if not len(near):
+            return velocity
+        offsets = position[:2] - self.fires[near]
+        outwards = offsets / np.maximum(np.linalg.norm(offsets, axis=1), 1e-6)[:, None]
+        inside = surface[near] < self.STOP_CLEARANCE
+        if inside.any():  # already too close (carried in, or pushed by the fence): back out
+            away = outwards[inside].sum(axis=0)
+            away *= self.ESCAPE_SPEED / max(float(np.linalg.norm(away)), 1e-6)
+            return self._fenced(position, np.array([*away, velocity[2]]))
+        allowed = self.safe_speed(surface[near] - self.STOP_CLEARANCE)
         for _ in range(2):  # a second pass: easing off one fire may close on its neighbour
-            for index in np.flatnonzero(surface < 4.0):
-                if index == skip:
-                    continue
-                offset = position[:2] - self.fires[index]
-                outward = offset / max(float(np.linalg.norm(offset)), 1e-6)
+            for outward, cap in zip(outwards, allowed):
                 inward = -float(velocity[:2] @ outward)
-                allowed = self.stopping_speed(float(surface[index]) - self.STOP_CLEARANCE)
-                if inward > allowed:
-                    velocity[:2] += outward * (inward - allowed)
+                if inward > cap:
+                    velocity[:2] += outward * (inward - cap)
+        velocity = self._fenced(position, velocity)
+        for outward, cap in zip(outwards, allowed):
+            inward = -float(velocity[:2] @ outward)
+            if inward > cap:
+                velocity *= cap / inward
         return velocity
+
+    def safe_speed(self, distance: np.ndarray) -> np.ndarray:
+        """Largest closing speed (m/s) that a command may hold for one control period and
+        still stop within ``distance`` (m): ``stopping_speed`` with the period added to the
+        reaction lag (the next command comes a period later)."""
+        a = float(self.dynamics.braking_acceleration[0])
+        lag = float(self.dynamics.velocity_time_constant) + self.spec.control_period
+        distance = np.maximum(distance, 0.0)
+        return a * (np.sqrt(lag * lag + 2.0 * distance / a) - lag)
+
+    def _fenced(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """``velocity`` as the controller's geofence limits it at ``position``."""
+        if self.fence is None:
+            return velocity
+        return self.dynamics.fence(position[None], velocity[None], *self.fence)[0]
 
     # ------------------------------------------------------------------ the sweepers
     def _draw_routes(self, positions: np.ndarray) -> None:
