@@ -14,7 +14,7 @@ train: {}                   # TrainConfig fields for every trial, e.g. {episodes
 
 eval_episodes: 500          # deterministic episodes per trained policy (the paper's 500)
 eval_seed: 1000             # episode k is reset with seed 1000 + k, as uavfire eval --seed 1000
-baselines: [random, lawnmower, orbit, untrained]   # evaluated once per scenario, with the same episodes
+baselines: [random, lawnmower, orbit, divided, untrained]   # evaluated once per scenario, with the same episodes
 
 cpus_per_trial: 1           # cores each trial reserves (training uses one torch thread)
 max_failures: 1             # a failed trial is retried this many times, then reported

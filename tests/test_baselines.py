@@ -44,4 +44,4 @@ def test_random_is_seeded(make_env):
 def test_unknown_baseline_lists_the_names(make_env):
     with pytest.raises(ValueError, match="lawnmower"):
         make_baseline("spiral", make_env(1))
-    assert BASELINES == ("random", "lawnmower", "orbit")
+    assert BASELINES == ("random", "lawnmower", "orbit", "divided")

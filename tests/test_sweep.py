@@ -26,7 +26,14 @@ from uavfire.cli import main
 from uavfire.errors import UserError
 from uavfire.sweep import stats
 from uavfire.sweep.jobs import run_payload, train_payload
-from uavfire.sweep.results import SUMMARY_METRICS, markdown_table, read_seed_values, summarize
+from uavfire.sweep.results import (
+    SUMMARY_METRICS,
+    TEAM_METRICS,
+    markdown_table,
+    measured_metrics,
+    read_seed_values,
+    summarize,
+)
 from uavfire.sweep.runner import SweepLock, run_sweep
 from uavfire.sweep.spec import CONFIGS, Job, load_spec, make_spec, parse_configs, parse_int_list, parse_seeds
 
@@ -134,7 +141,7 @@ def test_summary_rows_match_a_hand_case():
     assert ablated["distance_to_fire_mean_iqm"] == pytest.approx(2.0)
     for row in summary:
         for metric in SUMMARY_METRICS:
-            if metric.startswith("actor_alone_"):  # no actor-alone evaluation in these rows
+            if metric.startswith("actor_alone_") or metric in TEAM_METRICS:  # not in these rows
                 assert math.isnan(row[f"{metric}_iqm"])
                 continue
             assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
@@ -150,11 +157,20 @@ def test_summary_rows_match_a_hand_case():
         )
     summary = summarize(rows)
     for row in summary:
-        for metric in SUMMARY_METRICS:
+        for metric in measured_metrics(rows):
             assert row[f"{metric}_ci_low"] <= row[f"{metric}_iqm"] <= row[f"{metric}_ci_high"]
     assert summary[0]["actor_alone_success_rate_iqm"] == pytest.approx(0.2)
     table = markdown_table(summary, {})
     assert "| 101 [100, 102] | 2.00 [2.00, 2.00] | 0.50 | – | 20.0 %, 50.0 %, 3.00 |\n" in table
+    assert measured_metrics(rows) == tuple(m for m in SUMMARY_METRICS if m not in TEAM_METRICS)
+    # with the team metrics, their column (and their summary.csv columns) too
+    for row in rows:
+        row.update(watched_fraction_mean=0.8 + 0.05 * row["seed"], nearest_distance_to_fire_mean=1.25)
+    summary = summarize(rows)
+    assert summary[0]["watched_fraction_mean_iqm"] == pytest.approx(0.85)
+    assert measured_metrics(rows) == SUMMARY_METRICS
+    table = markdown_table(summary, {})
+    assert "| 20.0 %, 50.0 %, 3.00 | 0.85, 1.25 |\n" in table and "watched fraction" in table
 
 
 # ------------------------------------------------------------------ the spec

@@ -4,8 +4,6 @@ baseline keeps one drone on the fire and sends the other sweeping."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -55,7 +53,7 @@ def test_the_nearest_drone_counts_and_the_bound_is_inclusive():
 
 def test_no_sighting_gives_no_distance_and_no_fraction():
     metrics = team_metrics(np.full((60, 2), np.inf), np.arange(60), D_STAR)
-    assert math.isnan(metrics["nearest_distance_to_fire"]) and math.isnan(metrics["watched_fraction"])
+    assert metrics["nearest_distance_to_fire"] is None and metrics["watched_fraction"] is None
     assert metrics["coverage_curve"] == [49]
 
 

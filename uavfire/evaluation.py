@@ -56,6 +56,8 @@ STATISTICS = {  # summary key → row column
     "nearest_distance_to_fire": "nearest_distance_to_fire",
     "watched_fraction": "watched_fraction",
 }
+TEAM_STATISTICS = ("nearest_distance_to_fire", "watched_fraction")
+"""The statistics of :func:`team_metrics`: summaries written before them lack them."""
 LAST_CURRICULUM_LEVEL = 5
 WATCH_TOLERANCE = 0.5
 """m beyond d* within which the nearest drone still counts as watching the fire."""
@@ -71,8 +73,8 @@ def team_metrics(
     (``inf`` while it knows none; known fires stay known and lit, so the finite steps are
     those after the first sighting), and ``cells_viewed`` (T,), the team's cells viewed after
     each step.  Returns ``nearest_distance_to_fire`` (mean over those steps of the nearest
-    drone's distance; nan without a sighting), ``watched_fraction`` (share of those steps
-    with it ≤ ``optimal_distance`` + :data:`WATCH_TOLERANCE`; nan without one) and
+    drone's distance; None without a sighting), ``watched_fraction`` (share of those steps
+    with it ≤ ``optimal_distance`` + :data:`WATCH_TOLERANCE`; None without one) and
     ``coverage_curve`` (cells viewed after steps ``every``, 2·``every``, … reached)."""
     import numpy as np
 
@@ -82,8 +84,8 @@ def team_metrics(
     viewed = np.asarray(cells_viewed)
     watched = nearest <= optimal_distance + WATCH_TOLERANCE
     return {
-        "nearest_distance_to_fire": float(nearest.mean()) if len(nearest) else float("nan"),
-        "watched_fraction": float(watched.mean()) if len(nearest) else float("nan"),
+        "nearest_distance_to_fire": float(nearest.mean()) if len(nearest) else None,
+        "watched_fraction": float(watched.mean()) if len(nearest) else None,
         "coverage_curve": [int(v) for v in viewed[every - 1 :: every]],
     }
 

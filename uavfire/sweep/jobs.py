@@ -23,6 +23,7 @@ from uavfire.baselines import UNTRAINED
 from uavfire.evaluation import (
     CRASH_CAUSES,
     STATISTICS,
+    TEAM_STATISTICS,
     checkpoint_policy,
     evaluate,
     untrained_label,
@@ -59,7 +60,8 @@ def read_complete(path: Path, *, scenario: int, episodes: int, seed: int) -> dic
     causes = summary.get("crash_causes")
     if not isinstance(causes, dict) or set(causes) != set(CRASH_CAUSES):
         return None
-    if any(not isinstance(summary.get(key), dict) or "mean" not in summary[key] for key in STATISTICS):
+    required = [key for key in STATISTICS if key not in TEAM_STATISTICS]  # older evaluations lack those
+    if any(not isinstance(summary.get(key), dict) or "mean" not in summary[key] for key in required):
         return None
     return summary
 

@@ -33,6 +33,8 @@ SUMMARY_METRICS = (
     "actor_alone_success_rate",
     "actor_alone_no_avoidable_crash_rate",
     "actor_alone_distance_to_fire",
+    "watched_fraction_mean",
+    "nearest_distance_to_fire_mean",
 )
 """Per (scenario, config): ``<metric>_iqm``, ``_ci_low``, ``_ci_high`` and ``_poi`` (the
 probability that a seed of this configuration beats a seed of ``baseline``).  The fourth is
@@ -40,9 +42,18 @@ success among the episodes that no random crash (scenario 5) ended; the last the
 distance from the fire surface, which the reward's proximity and optimal-distance terms pull
 to d* = 1 m: where the untrained network already succeeds, it is what training changes.
 The ``actor_alone_`` metrics are the same model's actor flying without APE2's selection
-(``uavfire.sweep.jobs.ACTOR_ALONE``; empty for plain TD3, whose actor is what it evaluates)."""
-LOWER_IS_BETTER = frozenset({"distance_to_fire_mean", "actor_alone_distance_to_fire"})
+(``uavfire.sweep.jobs.ACTOR_ALONE``; empty for plain TD3, whose actor is what it evaluates).
+The last two are the team metrics (``uavfire.evaluation.team_metrics``): the share of steps
+after the first sighting with a drone within d* + 0.5 m of a known fire, and the nearest
+drone's mean distance; evaluations from before them lack them (:data:`TEAM_METRICS`)."""
+LOWER_IS_BETTER = frozenset(
+    {"distance_to_fire_mean", "actor_alone_distance_to_fire", "nearest_distance_to_fire_mean"}
+)
 """Metrics whose ``_poi`` is the probability of a lower value than the baseline's."""
+TEAM_METRICS = ("watched_fraction_mean", "nearest_distance_to_fire_mean")
+OPTIONAL_METRICS = frozenset({*TEAM_METRICS, *(m for m in SUMMARY_METRICS if m.startswith("actor_alone_"))})
+"""Metrics whose ``summary.csv`` columns (and table columns) appear only where a trial has them:
+the team metrics, and the actor-alone evaluation (APE2 trials only)."""
 
 
 def _settings(out: Path) -> dict[str, Any]:
@@ -117,9 +128,16 @@ def _finite(value: Any) -> bool:
         return False
 
 
-def summary_columns() -> list[str]:
+def measured_metrics(rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """``SUMMARY_METRICS`` but the :data:`OPTIONAL_METRICS` that no row of ``rows`` has."""
+    return tuple(
+        m for m in SUMMARY_METRICS if m not in OPTIONAL_METRICS or any(_finite(r.get(m)) for r in rows)
+    )
+
+
+def summary_columns(metrics: tuple[str, ...] = SUMMARY_METRICS) -> list[str]:
     columns = ["scenario", "config", "seeds"]
-    for metric in SUMMARY_METRICS:
+    for metric in metrics:
         columns += [f"{metric}_{suffix}" for suffix in ("iqm", "ci_low", "ci_high", "poi")]
     return columns
 
@@ -145,7 +163,8 @@ def write_tables(out: str | Path) -> list[Path]:
     for row in rows:
         columns += [key for key in row if key not in columns]
     atomic_write_text(out / "results.csv", _csv_text(rows, columns))
-    atomic_write_text(out / "summary.csv", _csv_text(summarize(rows), summary_columns()))
+    columns = summary_columns(measured_metrics(rows))
+    atomic_write_text(out / "summary.csv", _csv_text(summarize(rows), columns))
     return [out / "results.csv", out / "summary.csv", write_markdown(out, rows)]
 
 
@@ -236,13 +255,15 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
     untrained network (``uavfire.baselines.UNTRAINED``)."""
     untrained = any(UNTRAINED in found for found in baselines.values())
     alone = any(not math.isnan(row.get("actor_alone_success_rate_iqm", math.nan)) for row in summary)
-    width = 10 + untrained + alone
+    team = any(not math.isnan(row.get("watched_fraction_mean_iqm", math.nan)) for row in summary)
+    width = 10 + untrained + alone + team
     lines = [
         "| scenario | configuration | seeds | success, IQM [95 % CI] | success without random crash "
         "| fires seen | cells viewed | distance to fire (m) | P(beats baseline), success "
         "| best heuristic: success, fires, cells, m |"
         + (" untrained network: success, fires, cells, m |" if untrained else "")
-        + (" actor alone: success, no avoidable crash, m (IQM) |" if alone else ""),
+        + (" actor alone: success, no avoidable crash, m (IQM) |" if alone else "")
+        + (" watched fraction, nearest distance (m) (IQM) |" if team else ""),
         "| --- " * width + "|",
     ]
     columns = "| {} " * width + "|"
@@ -271,6 +292,7 @@ def markdown_table(summary: list[dict[str, Any]], baselines: dict[int, dict[str,
                 best,
                 *([_outcome(found[UNTRAINED]) if UNTRAINED in found else "–"] if untrained else []),
                 *([_alone(row)] if alone else []),
+                *([_team(row)] if team else []),
             )
         )
     return "\n".join(lines) + "\n"
@@ -288,13 +310,22 @@ def _alone(row: dict[str, Any]) -> str:
     )
 
 
+def _team(row: dict[str, Any]) -> str:
+    """A summary row's team-metric IQMs as "watched fraction, nearest distance (m)"."""
+    values = [row.get(f"{m}_iqm", math.nan) for m in TEAM_METRICS]
+    return ", ".join("–" if math.isnan(v) else f"{v:.2f}" for v in values)
+
+
 def _outcome(summary: dict[str, Any]) -> str:
     """An evaluation summary as the table's "success, fires, cells, m" (m: the mean distance
     to the fire surface; – when no fire was ever seen)."""
     distance = summary["distance_to_fire"]["mean"]
+    watched = summary.get("watched_fraction", {}).get("mean")  # None before the team metrics
     return (
         f"{100 * summary['success_rate']:.1f} %, {summary['fires_seen']['mean']:.1f}, "
-        f"{summary['cells_viewed']['mean']:.0f}, " + ("–" if distance is None else f"{distance:.2f}")
+        f"{summary['cells_viewed']['mean']:.0f}, "
+        + ("–" if distance is None else f"{distance:.2f}")
+        + ("" if watched is None else f", watched {watched:.2f}")
     )
 
 
