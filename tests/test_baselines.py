@@ -45,3 +45,24 @@ def test_unknown_baseline_lists_the_names(make_env):
     with pytest.raises(ValueError, match="lawnmower"):
         make_baseline("spiral", make_env(1))
     assert BASELINES == ("random", "lawnmower", "orbit", "divided")
+
+
+@pytest.mark.parametrize("scenario", [3, 6])
+def test_divided_team_watches_the_fire_and_sweeps_around_it(make_env, scenario):
+    """Drone 0 holds the fire near d*, drone 1 crosses the line of fires (3) or flies round
+    the large one (6) without touching either, and the team views most of the floor."""
+    env = make_env(scenario, seed=0, curriculum_level=5)
+    policy = make_baseline("divided", env)
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    nearest, watched = [], []
+    for _ in range(env.config.max_steps):
+        obs, _, terminated, truncated, infos = env.step(policy(obs))
+        distances = env.known_fire_distances()
+        nearest.append(distances[0])
+        watched.append(distances.min() <= env.reward_config.optimal_distance + 0.5)
+        if terminated or truncated:
+            break
+    assert truncated and infos[0]["crash"] is None
+    assert np.mean(watched) > 0.9 and abs(np.median(nearest) - env.reward_config.optimal_distance) < 0.5
+    assert infos[0]["tiles_viewed"] > 170  # orbit alone: ~100 to 120
