@@ -7,7 +7,7 @@ VecEnv adapter (``uavfire.agents.vec_env``) uses it directly.
 (``drone_0 … drone_{N-1}``); made by ``uavfire.parallel_env``.
 
 ``TeamEnv`` — Gymnasium, the whole team as one agent (observations and actions
-concatenated, reward the team's sum); ids ``uavfire/Scenario1-v0`` … ``-6-v0``.
+concatenated, reward the team's sum); ids ``uavfire/Scenario1-v0`` … ``-7-v0``.
 
 Spec (all faces)
 ----------------
@@ -67,17 +67,22 @@ Info, per drone: ``distance_to_fire`` (m), ``crash`` (None, "fire", "boundary",
 ``tiles_viewed`` (cells within any drone's sensor footprint), ``cells_visited`` (cells
 flown over; team totals), ``reward_terms``, ``curriculum_level``, ``step``.
 
-Arguments: ``scenario`` (1…6), ``num_drones`` (1…16), ``seed``, ``render_mode``
-(``"rgb_array"`` or None), and overrides: any field of ``uavfire.scenarios.Scenario``,
-``uavfire.task.TaskConfig`` or ``uavfire.reward.RewardConfig`` (e.g. ``max_steps``,
-``spread_probability``, ``crash_probability``, ``disabled_rewards``).  Unknown names
-raise ``TypeError``.
+Arguments: ``scenario`` (1…7; 7 is the wind-driven front of ``uavfire.front``), ``num_drones``
+(1…16), ``seed``, ``render_mode`` (``"rgb_array"`` or None), and overrides: any field of
+``uavfire.scenarios.Scenario``, ``uavfire.task.TaskConfig`` or ``uavfire.reward.RewardConfig``
+(e.g. ``max_steps``, ``spread_probability``, ``crash_probability``, ``disabled_rewards``).
+Unknown names raise ``TypeError``.
+
+Under ``spread="front"`` (scenario 7) every 1 m cell of the floor is a pool fire slot (200):
+a burning cell is a lit fire, so the crash, the sensing, the observation and the reward see the
+front's burning cells as fires; ``snapshot()["burnt_centers"]`` holds the burnt-out ones.
 
 Version history: v0 — first release.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -87,10 +92,11 @@ from pettingzoo import ParallelEnv
 
 from uavfire import observation as obs_layout
 from uavfire.dynamics import load_dynamics
+from uavfire.front import FireFront
 from uavfire.reward import RewardConfig, reward_fields
-from uavfire.scenarios import Scenario, get_scenario, scenario_fields
+from uavfire.scenarios import ARENA_SIZE, SCENARIOS, Scenario, get_scenario, scenario_fields
 from uavfire.scene import ArenaPhysics, SceneSpec
-from uavfire.task import FireMonitoringTask, TaskConfig, action_array, task_fields
+from uavfire.task import FireMonitoringTask, TaskConfig, action_array, front_grid_shape, task_fields
 
 RENDER_MODES = ("rgb_array",)
 
@@ -125,6 +131,19 @@ def build_configs(scenario: int, overrides: dict[str, Any]) -> tuple[Scenario, T
     layout = get_scenario(scenario).with_overrides(**scenario_overrides)
     config = TaskConfig(**task_overrides)
     reward = RewardConfig(**reward_overrides)
+    if layout.spread == "front":
+        cells = int(np.prod(front_grid_shape(ARENA_SIZE)))
+        if "fire_pool_size" in task_overrides and config.fire_pool_size != cells:
+            raise ValueError(
+                f"spread='front' keeps one fire slot per 1 m cell: fire_pool_size is {cells}, "
+                f"got {config.fire_pool_size}"
+            )
+        config = dataclasses.replace(config, fire_pool_size=cells)
+    if layout.windy and "wind" in config.dynamics_params:
+        raise ValueError(
+            "the scenario sets the wind (wind_speed, wind_direction_deg) for the fire and the drones "
+            "alike; leave dynamics_params 'wind' out (or set wind_speed=0)"
+        )
     fires = layout.fires_at_reset()
     if fires is not None and fires > config.fire_pool_size:
         pool = config.fire_pool_size
@@ -155,11 +174,15 @@ class FireTeamEnv:
         self.num_drones = int(num_drones)
         self.render_mode = render_mode
         self.overrides = dict(overrides)
+        cells = ()
+        if self.scenario.spread == "front":
+            cells = tuple(map(tuple, FireFront(front_grid_shape(ARENA_SIZE)).centres.tolist()))
         spec = SceneSpec(
             num_drones=self.num_drones,
             fire_pool_size=self.config.fire_pool_size,
             fire_radius=self.scenario.fire_radius,
             fire_height=self.scenario.fire_height,
+            fire_cells=cells,
         )
         dynamics = load_dynamics(self.config.dynamics, self.config.dynamics_params, self.config.drone_xml)
         self.physics = ArenaPhysics(spec, dynamics)
@@ -227,6 +250,7 @@ class FireTeamEnv:
         return {
             "drone_positions": self.physics.drone_positions().copy(),
             "fire_centers": lit,
+            "burnt_centers": self.task.burnt_centres().copy(),
             "fire_radii": np.full(len(lit), fires.radius),
             "fires_known": self.task.known[fires.lit].copy(),
             "step": self.task.step_count,
@@ -268,9 +292,16 @@ class FireTeamEnv:
             f"step {task.step_count}/{self.config.max_steps}",
             f"fires seen {task.fires_seen}/{lit}   tiles viewed {task.tiles_viewed}/{tiles_total}",
         ]
+        if task.front is not None:
+            speed = float(np.hypot(*task.wind))
+            toward = float(np.degrees(np.arctan2(task.wind[1], task.wind[0]))) % 360.0
+            burnt = len(task.burnt_centres())
+            lines.append(f"wind {speed:.1f} m/s toward {toward:.0f} deg   burning {lit}  burnt {burnt} cells")
         if task.crash is not None:
             lines.append(f"crash: {task.crash}")
-        return Overlay(tuple(lines), task.fires.lit_centres().copy(), float(task.fires.radius))
+        # Scorched ground under the burning cells and the burnt-out ones.
+        scorched = np.concatenate([task.fires.lit_centres(), task.burnt_centres()])
+        return Overlay(tuple(lines), scorched, float(task.fires.radius))
 
     def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
         from uavfire.viz.render import SceneRenderer
@@ -428,12 +459,12 @@ def parallel_env(
     render_mode: str | None = None,
     **overrides: Any,
 ) -> FireParallelEnv:
-    """The PettingZoo ``ParallelEnv`` of a scenario (1…6).  See ``uavfire.env``."""
+    """The PettingZoo ``ParallelEnv`` of a scenario (1…7).  See ``uavfire.env``."""
     return FireParallelEnv(scenario, num_drones=num_drones, seed=seed, render_mode=render_mode, **overrides)
 
 
 def register_gymnasium_ids() -> None:
-    for number in range(1, 7):
+    for number in sorted(SCENARIOS):
         env_id = f"uavfire/Scenario{number}-v0"
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point="uavfire.env:TeamEnv", kwargs={"scenario": number})

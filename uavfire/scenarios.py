@@ -1,4 +1,4 @@
-"""The six fire scenarios of the paper, as frozen dataclasses.
+"""The six fire scenarios of the paper and a wind-driven front (7), as frozen dataclasses.
 
 Nothing else in the package knows scenario numbers: every layout, spawn rule and
 stochastic event of a scenario is a field here, and every field is an override
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavfire.front import FUEL_MODELS
 from uavfire.validation import (
     LENGTH,
     PROBABILITY,
@@ -26,15 +27,33 @@ from uavfire.validation import (
 )
 
 ARENA_SIZE = (20.0, 10.0, 10.0)  # x, y, z extent in metres (paper: 20 x 10 x 10 units)
-LAYOUTS = ("centre", "line", "random", "wall")
+LAYOUTS = ("centre", "line", "random", "wall", "upwind")
 LAYOUT_FIELDS = {
     "centre": (),
     "line": ("num_fires", "line_y"),
     "random": ("num_fires", "min_fire_separation", "spawn_clearance"),
     "wall": ("wall_x", "wall_spacing"),
+    "upwind": ("ignition_upwind",),
 }
 """The fields each layout reads; overriding another layout's field is an error (it would
 do nothing: ``num_fires`` on scenario 2, whose one fire starts at the centre)."""
+SPREADS = ("random", "front")
+SPREAD_FIELDS = {
+    "random": ("spread_probability", "spread_radius", "spread_min_separation"),
+    "front": (
+        "fuel_model",
+        "dead_fuel_moisture",
+        "live_fuel_moisture",
+        "fire_time_scale",
+        "spot_rate",
+        "spot_flight_time",
+        "spot_flight_sigma",
+        "spot_lateral_ratio",
+    ),
+}
+"""The fields each spread rule reads; as with layouts, overriding the other rule's is an error."""
+MAX_WIND = 20.0
+"""m/s: the strongest wind a scenario may ask for (a gale; the F450 flies at 2.5 m/s)."""
 MAX_FIRES = 1024
 """Most fires a layout may ask for (each needs a slot of the task's ``fire_pool_size``)."""
 
@@ -74,6 +93,36 @@ class Scenario:
     """A new fire is kept only this far from every fire (paper: 1.5 units)."""
     crash_probability: float = 0.0
     """Per step, per drone: chance of a random crash (scenario 5: 0.0006)."""
+    spread: str = "random"
+    """How fires spread: ``"random"``, the paper's rule (``spread_probability``; scenario 2);
+    ``"front"``, a wind-driven front on the 1 m grid whose burning cells are the fires
+    (``uavfire.front``; scenario 7)."""
+    wind_speed: float | tuple[float, float] = 0.0
+    """m/s, the 20-ft (6.1 m) wind: it drives the front and acts on the drones (the quadrotor
+    plug-ins' ``wind``; the kinematic drone ignores it).  A pair (low, high): drawn uniformly
+    per episode (scenario 7: 3–6 m/s)."""
+    wind_direction_deg: float | tuple[float, float] = 0.0
+    """Degrees: the direction the wind blows toward (0 = +x, 90 = +y).  A pair (low, high):
+    drawn uniformly per episode (scenario 7: any direction)."""
+    ignition_upwind: float = 0.5
+    """Layout "upwind": the one fire lies upwind of the arena's centre, this fraction of the
+    way to the arena's edge."""
+    fuel_model: str = "GR2"
+    """Front: Behave's fuel model (Scott & Burgan 2005; GR2: low load, dry climate grass)."""
+    dead_fuel_moisture: float = 0.06
+    """Front: 1-h dead fuel moisture, fraction (10-h and 100-h one and two points above)."""
+    live_fuel_moisture: float = 0.9
+    """Front: live herbaceous moisture, fraction (live woody 0.3 above)."""
+    fire_time_scale: float = 1.0
+    """Front: fire seconds per flight second (1: real time)."""
+    spot_rate: float = 0.1
+    """Front: embers per burning cell per fire minute (none in calm air)."""
+    spot_flight_time: float = 1.0
+    """Front: median flight time (s) of an ember, log-normal; it lands wind_speed × that downwind."""
+    spot_flight_sigma: float = 0.5
+    """Front: log-standard deviation of the ember flight time."""
+    spot_lateral_ratio: float = 0.2
+    """Front: cross-wind standard deviation of an ember's landing point, per metre downwind."""
     spawn_x: tuple[float, float] = (2.0, 18.0)
     """x of the left and the right spawn side."""
     spawn_y_left: tuple[float, float] = (0.0, 10.0)
@@ -87,7 +136,7 @@ class Scenario:
 
     def __post_init__(self) -> None:
         width, depth, height = ARENA_SIZE
-        for name in ("spawn_x", "spawn_y_left", "spawn_y_right"):
+        for name in ("spawn_x", "spawn_y_left", "spawn_y_right", "wind_speed", "wind_direction_deg"):
             value = getattr(self, name)
             if isinstance(value, list):
                 object.__setattr__(self, name, tuple(value))  # YAML gives lists
@@ -112,8 +161,27 @@ class Scenario:
                 "spawn_y_right": ListOf(Number(0.0, depth), length=2),
                 "spawn_altitude": Number(0.5, height - 0.5, low_open=True, high_open=True),
                 "spawn_jitter": Number(0.0, 5.0),
+                "spread": Choice(SPREADS),
+                "ignition_upwind": Number(0.0, 0.95),
+                "fuel_model": Choice(FUEL_MODELS),
+                "dead_fuel_moisture": Number(0.01, 0.6),
+                "live_fuel_moisture": Number(0.3, 3.0),
+                "fire_time_scale": Number(0.0, 1000.0, low_open=True),
+                "spot_rate": Number(0.0, 1000.0),
+                "spot_flight_time": Number(0.0, 100.0, low_open=True),
+                "spot_flight_sigma": Number(0.0, 3.0),
+                "spot_lateral_ratio": Number(0.0, 5.0),
             },
         )
+        winds = (("wind_speed", Number(0.0, MAX_WIND)), ("wind_direction_deg", Number(-720.0, 720.0)))
+        for name, rule in winds:
+            value = getattr(self, name)
+            if isinstance(value, tuple):
+                ListOf(rule, length=2).check(name, value)
+                if value[0] > value[1]:
+                    raise ValueError(f"{name} must be a number or a range (low, high), got {value}")
+            else:
+                rule.check(name, value)
         for name in ("spawn_y_left", "spawn_y_right"):
             low, high = getattr(self, name)
             if low > high:
@@ -121,7 +189,7 @@ class Scenario:
 
     def fires_at_reset(self) -> int | None:
         """How many fires the layout lights at reset (None: it depends on the draw)."""
-        if self.layout == "centre":
+        if self.layout in ("centre", "upwind"):
             return 1
         if self.layout == "wall":
             return int(np.floor(ARENA_SIZE[1] / self.wall_spacing))
@@ -152,12 +220,37 @@ class Scenario:
         points[:, 1] += radius * np.sin(angle)
         return points
 
+    # ------------------------------------------------------------------- wind
+    @property
+    def windy(self) -> bool:
+        """The scenario sets a wind (fixed and non-zero, or drawn per episode)."""
+        return self.wind_speed != 0.0
+
+    def draw_wind(self, rng: np.random.Generator) -> tuple[float, float]:
+        """This episode's (speed m/s, direction deg): a range is drawn uniformly (speed first);
+        fixed values draw nothing from ``rng``."""
+        values = []
+        for value in (self.wind_speed, self.wind_direction_deg):
+            values.append(float(rng.uniform(*value)) if isinstance(value, tuple) else float(value))
+        return values[0], values[1]
+
     # ------------------------------------------------------------------ fires
-    def initial_fires(self, num_drones: int, rng: np.random.Generator) -> np.ndarray:
-        """Fire centres (k, 2) on the x-y plane at reset."""
+    def initial_fires(
+        self, num_drones: int, rng: np.random.Generator, wind_direction_deg: float | None = None
+    ) -> np.ndarray:
+        """Fire centres (k, 2) on the x-y plane at reset (layout "upwind": upwind of the centre
+        for this episode's ``wind_direction_deg``)."""
         width, depth, _ = ARENA_SIZE
         if self.layout == "centre":
             return np.array([[width / 2, depth / 2]])
+        if self.layout == "upwind":
+            angle = np.radians(self.wind_direction_deg if wind_direction_deg is None else wind_direction_deg)
+            toward = np.array([np.cos(angle), np.sin(angle)])
+            half = np.array([width / 2, depth / 2])
+            with np.errstate(divide="ignore"):
+                reach = np.min(np.where(np.abs(toward) > 1e-12, half / np.abs(toward), np.inf))
+            point = half - self.ignition_upwind * reach * toward
+            return np.clip(point, 0.5, (width - 0.5, depth - 0.5)).reshape(1, 2)
         if self.layout == "line":
             spacing = width / self.num_fires
             xs = spacing / 2 + spacing * np.arange(self.num_fires)
@@ -209,6 +302,19 @@ class Scenario:
                 f"{result.layout!r} does not read it; it applies to the {' and '.join(users)} "
                 f"layout(s) (scenarios {_scenarios_with(users)})"
             )
+        idle = sorted(
+            name
+            for name in overrides
+            if any(name in fields for fields in SPREAD_FIELDS.values())
+            and name not in SPREAD_FIELDS[result.spread]
+            and overrides[name] != getattr(self, name)
+        )
+        if idle:
+            rule = next(spread for spread, fields in SPREAD_FIELDS.items() if idle[0] in fields)
+            raise ValueError(
+                f"{idle[0]} does nothing under spread={result.spread!r} (scenario {self.number}, "
+                f"{self.name}); it applies to spread={rule!r}"
+            )
         return result
 
 
@@ -231,7 +337,18 @@ SCENARIOS: dict[int, Scenario] = {
     4: Scenario(4, "random fires", layout="random", num_fires=5),
     5: Scenario(5, "firewall + random crash", layout="wall", crash_probability=0.0006),
     6: Scenario(6, "central fire", layout="centre", fire_radius=2.5),
+    7: Scenario(
+        7,
+        "wind-driven front",
+        layout="upwind",
+        spread="front",
+        fire_radius=0.5,
+        wind_speed=(3.0, 6.0),
+        wind_direction_deg=(0.0, 360.0),
+    ),
 }
+PAPER_SCENARIOS = (1, 2, 3, 4, 5, 6)
+"""The paper's six (the sweep's default grid, the kept results)."""
 
 
 def _scenarios_with(layouts: list[str]) -> str:
@@ -239,7 +356,7 @@ def _scenarios_with(layouts: list[str]) -> str:
 
 
 def get_scenario(scenario: object) -> Scenario:
-    """The scenario numbered ``scenario``; anything but an int in 1..6 is a ``ValueError``."""
+    """The scenario numbered ``scenario``; anything but an int in 1..7 is a ``ValueError``."""
     if isinstance(scenario, bool) or not isinstance(scenario, (int, np.integer)):
         raise ValueError(f"scenario must be an int in {sorted(SCENARIOS)}, got {scenario!r}")
     if int(scenario) not in SCENARIOS:

@@ -5,6 +5,12 @@ Fires are mocap bodies: a world-body geom moved at run time through
 ``model.geom_pos`` keeps a stale bounding volume and never collides, while a
 mocap body moved with ``data.mocap_pos`` does.  Unlit pool fires are parked far
 outside the arena, where nothing can touch them, and drawn invisible.
+
+A fire front (``SceneSpec.fire_cells``, ``spread="front"``) never moves a fire: each cell is
+a world-body cylinder at its centre, like the walls, and lighting or putting out a cell
+switches its collision bits (``geom_contype`` / ``geom_conaffinity``) and its alpha.  200
+mocap bodies cost an ``mj_step`` three times the 32-slot scene; 200 static geoms, in the
+world body's bounding-volume tree, next to nothing.
 """
 
 from __future__ import annotations
@@ -34,12 +40,17 @@ class SceneSpec:
     fire_pool_size: int = 32
     fire_radius: float = 0.25
     fire_height: float = 10.0
+    fire_cells: tuple[tuple[float, float], ...] = ()
+    """Fixed (x, y) of every pool fire, one per slot (a front's cells); empty: mocap fires
+    that move."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.num_drones <= 16:
             raise ValueError(f"num_drones must lie in 1..16, got {self.num_drones}")
         if self.fire_pool_size < 1:
             raise ValueError(f"fire_pool_size must be >= 1, got {self.fire_pool_size}")
+        if self.fire_cells and len(self.fire_cells) != self.fire_pool_size:
+            raise ValueError(f"fire_cells must hold fire_pool_size ({self.fire_pool_size}) centres")
 
 
 def drone_prefix(index: int) -> str:
@@ -72,7 +83,20 @@ def build_mjcf(spec: SceneSpec, dynamics: DroneDynamics) -> mjcf.RootElement:
                 joint.remove()
         frame = arena.worldbody.attach(drone)
         frame.add("freejoint")
-    for index in range(spec.fire_pool_size):
+    for index, (x, y) in enumerate(spec.fire_cells):
+        arena.worldbody.add(
+            "geom",
+            name=f"fire_{index}",
+            type="cylinder",
+            pos=(x, y, spec.fire_height / 2),
+            size=(spec.fire_radius, spec.fire_height / 2),
+            rgba=FIRE_RGBA,
+            contype=2,  # compiled colliding (in the bounding-volume tree); ArenaPhysics puts it out
+            conaffinity=1,
+            condim=1,
+            material="fire",
+        )
+    for index in range(0 if spec.fire_cells else spec.fire_pool_size):
         fire = arena.worldbody.add("body", name=f"fire_{index}", mocap=True, pos=(0.0, 0.0, PARKED_Z - index))
         fire.add(
             "geom",
@@ -134,11 +158,12 @@ class ArenaPhysics:
             for i in range(n)
         ]
         self.box_half_extent = model.geom_size[box_ids[0]].copy()
+        self._fixed_fires = bool(spec.fire_cells)
         fire_bodies = [
             mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"fire_{i}")
-            for i in range(spec.fire_pool_size)
+            for i in range(0 if self._fixed_fires else spec.fire_pool_size)
         ]
-        self._fire_mocap = np.array([model.body_mocapid[b] for b in fire_bodies])
+        self._fire_mocap = np.array([model.body_mocapid[b] for b in fire_bodies], dtype=int)
         fire_geoms = np.array(
             [
                 mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"fire_{i}")
@@ -146,6 +171,10 @@ class ArenaPhysics:
             ]
         )
         self._fire_geoms = fire_geoms
+        self._fire_type = model.geom_contype[fire_geoms].copy()
+        self._fire_affinity = model.geom_conaffinity[fire_geoms].copy()
+        if self._fixed_fires:
+            self.set_fires(np.asarray(spec.fire_cells, dtype=np.float64), np.zeros(len(fire_geoms), bool))
         # geom id → drone index (or -1); geom id → what a drone touching it means.
         self.geom_drone = np.full(model.ngeom, -1)
         self.geom_drone[box_ids] = np.arange(n)
@@ -177,7 +206,14 @@ class ArenaPhysics:
         self.data.ctrl[self.dynamics.actuator_index] = self.dynamics.hover_thrust()
 
     def set_fires(self, centres: np.ndarray, lit: np.ndarray) -> None:
-        """Move lit pool fires to ``centres`` (pool, 2) and park the others."""
+        """Move lit pool fires to ``centres`` (pool, 2) and park the others (fixed fires,
+        ``SceneSpec.fire_cells``: ``centres`` must be theirs; the unlit ones stop colliding)."""
+        if self._fixed_fires:
+            model, geoms = self.model, self._fire_geoms
+            model.geom_contype[geoms] = np.where(lit, self._fire_type, 0)
+            model.geom_conaffinity[geoms] = np.where(lit, self._fire_affinity, 0)
+            model.geom_rgba[geoms, 3] = np.where(lit, FIRE_RGBA[3], 0.0)
+            return
         height = self.spec.fire_height
         positions = np.zeros((self.spec.fire_pool_size, 3))
         positions[:, :2] = centres

@@ -16,6 +16,7 @@ import numpy as np
 
 from uavfire import observation as obs_layout
 from uavfire.fire import FireField
+from uavfire.front import FireFront, spread_rules
 from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs, row_norms
 from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
@@ -152,6 +153,13 @@ def episode_success(truncated: bool, crash: str | None, fires_seen: int) -> bool
     return bool(truncated and crash is None and fires_seen > 0)
 
 
+def front_grid_shape(arena_size) -> tuple[int, int]:
+    """The front's grid over the arena floor: 1 m cells (``uavfire.front.CELL_SIZE``)."""
+    from uavfire.front import CELL_SIZE
+
+    return int(np.ceil(arena_size[0] / CELL_SIZE)), int(np.ceil(arena_size[1] / CELL_SIZE))
+
+
 def task_fields() -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(TaskConfig))
 
@@ -172,6 +180,18 @@ class FireMonitoringTask:
         self.num_drones = physics.spec.num_drones
         self.n_substeps = max(1, int(round(config.control_period / physics.timestep)))
         self.fires = FireField(config.fire_pool_size, scenario.fire_radius)
+        self.front: FireFront | None = None
+        if scenario.spread == "front":
+            # One pool slot per cell, for good: a burning cell is a lit slot (a contact geom).
+            self.front = FireFront(front_grid_shape(physics.arena_size))
+            if self.front.size != config.fire_pool_size:
+                raise ValueError(
+                    f"spread='front' needs fire_pool_size {self.front.size} (one slot per cell), "
+                    f"got {config.fire_pool_size}"
+                )
+            self.fires.centres[:] = self.front.centres
+        self.wind = np.zeros(2)
+        """This episode's wind (m/s, x-y): the scenario's, drawn at reset."""
         self.reward = RewardModel(reward_config, self.num_drones, physics.arena_size)
         self.box_half = float(physics.box_half_extent[0])
         dynamics = physics.dynamics
@@ -190,6 +210,8 @@ class FireMonitoringTask:
         self.known = np.zeros(config.fire_pool_size, dtype=bool)
         self.level = config.curriculum_level
         self.step_count = 0
+        self.spots = 0
+        """Spot fires lit this episode (the front's embers)."""
         self.crash: str | None = None
         self.crashed = np.zeros(self.num_drones, dtype=bool)
         self.spec = obs_layout.ObservationSpec(
@@ -229,11 +251,22 @@ class FireMonitoringTask:
             # A child stream: the noise draws leave the episode's own random stream untouched.
             self._noise_rng = rng.spawn(1)[0]
         spawns = self.scenario.draw_spawns(self.num_drones, rng)
-        self.fires.ignite_layout(self.scenario.initial_fires(self.num_drones, rng))
+        speed, direction = self.scenario.draw_wind(rng)  # no draw unless the scenario has ranges
+        angle = np.radians(direction)
+        self.wind = speed * np.array([np.cos(angle), np.sin(angle)])
+        if self.scenario.windy and hasattr(physics.dynamics, "set_wind"):
+            physics.dynamics.set_wind((float(self.wind[0]), float(self.wind[1]), 0.0))
+        layout = self.scenario.initial_fires(self.num_drones, rng, direction)
+        if self.front is None:
+            self.fires.ignite_layout(layout)
+        else:
+            self.front.reset(spread_rules(self.scenario, speed, direction), layout)
+            self.fires.lit[:] = self.front.burning(0.0)
         physics.set_drone_states(spawns)
         physics.set_fires(self.fires.centres, self.fires.lit)
         physics.forward()
         self.known[:] = False
+        self.spots = 0
         self.reward.reset_episode()
         self.step_count = 0
         self.crash = None
@@ -278,7 +311,11 @@ class FireMonitoringTask:
         surface = self.surface_distances(positions)
         discoveries = self._sense(surface)
         self._view(positions)
-        if self.fires.spread(self.scenario, rng, positions[:, :2], self.config.spread_drone_clearance):
+        if self.front is not None:
+            if self._advance_front(positions, rng):
+                physics.set_fires(self.fires.centres, self.fires.lit)
+                surface = self.surface_distances(positions)  # the cells lit or burnt out
+        elif self.fires.spread(self.scenario, rng, positions[:, :2], self.config.spread_drone_clearance):
             physics.set_fires(self.fires.centres, self.fires.lit)
             surface = self.surface_distances(positions)  # the new fires' columns
         distance, nearest = self.fire_distances(positions, surface)
@@ -304,6 +341,29 @@ class FireMonitoringTask:
             distance_to_fire=distance,
             surface_distances=surface,
         )
+
+    @property
+    def fire_time(self) -> float:
+        """Flight seconds since the reset (the front's clock)."""
+        return self.step_count * self.control_period
+
+    def _advance_front(self, positions: np.ndarray, rng: np.random.Generator) -> bool:
+        """The front at this step's end: spots, then the burning cells as the lit slots.
+        Returns whether any slot changed."""
+        front, now = self.front, self.fire_time
+        clearance = self.config.spread_drone_clearance + self.fires.radius
+        self.spots += front.spot(now, self.control_period, rng, positions, clearance)
+        burning = front.burning(now)
+        if np.array_equal(burning, self.fires.lit):
+            return False
+        self.fires.lit[:] = burning
+        return True
+
+    def burnt_centres(self) -> np.ndarray:
+        """(k, 2) centres of the burnt-out cells (none under the random rule)."""
+        if self.front is None:
+            return np.zeros((0, 2))
+        return self.front.centres[self.front.burnt(self.fire_time)]
 
     # --------------------------------------------------------------- queries
     def surface_distances(self, positions: np.ndarray) -> np.ndarray:

@@ -442,6 +442,16 @@ class QuadrotorDynamics(DroneDynamics):
             gust[1] = a * gust[1] + b * noise[3 * i + 1]
             gust[2] = a * gust[2] + b * noise[3 * i + 2]
 
+    def set_wind(self, wind: tuple[float, float, float]) -> None:
+        """Replace the steady wind (m/s, world frame; checked as the ``wind`` parameter) from
+        the next physics step on: a scenario's wind, drawn per episode (``uavfire.task``)."""
+        self.params = dataclasses.replace(self.params, wind=tuple(wind))
+        if self._bound:
+            self._wind_on = any(w != 0 for w in self.params.wind) or self._gust_on
+            self._kernel_gains[cascade.G_WIND : cascade.G_WIND + 3] = self.params.wind
+            flags = self._kernel_flags & ~cascade.WIND
+            self._kernel_flags = flags | (cascade.WIND if self._wind_on else 0)
+
     def wind_at(self, index: int) -> tuple[float, float, float]:
         """Air velocity (m/s, world) at drone ``index`` now: the steady wind plus its gust."""
         wx, wy, wz = self.params.wind
