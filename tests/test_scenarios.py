@@ -6,14 +6,14 @@ import pytest
 from uavfire.scenarios import SCENARIOS, get_scenario
 
 
-def test_six_scenarios_numbered_one_to_six():
-    assert sorted(SCENARIOS) == [1, 2, 3, 4, 5, 6]
+def test_seven_scenarios_numbered_one_to_seven():
+    assert sorted(SCENARIOS) == [1, 2, 3, 4, 5, 6, 7]  # the paper's six and the wind-driven front
     assert all(SCENARIOS[k].number == k for k in SCENARIOS)
 
 
-@pytest.mark.parametrize("bad", [0, 7, -1, "5", 5.0, True, None])
+@pytest.mark.parametrize("bad", [0, 8, -1, "5", 5.0, True, None])
 def test_bad_scenario_lists_the_valid_ones(bad):
-    with pytest.raises(ValueError, match=r"\[1, 2, 3, 4, 5, 6\]"):
+    with pytest.raises(ValueError, match=r"\[1, 2, 3, 4, 5, 6, 7\]"):
         get_scenario(bad)
 
 

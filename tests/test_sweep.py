@@ -167,7 +167,7 @@ def test_grid_parsing_and_one_line_errors():
         (lambda: parse_configs("no_wind"), "unknown configuration"),
         (lambda: parse_int_list("1-x", "scenarios"), "not an integer"),
         (lambda: parse_seeds(0), "at least 1"),
-        (lambda: make_spec({"scenarios": "7"}), "scenarios must be among 1..6"),
+        (lambda: make_spec({"scenarios": "8"}), "scenarios must be among 1..7"),
         (lambda: make_spec({"train": {"seed": 3}}), "come from the sweep's grid"),
         (lambda: make_spec({"train": {"episodez": 3}}), "unknown config key"),
         (lambda: make_spec({"baselines": ["spiral"]}), "unknown baseline"),

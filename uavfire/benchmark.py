@@ -25,6 +25,12 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
   and the update); ``ape2_learn_time_over_td3`` their time ratio;
 - ``render_fps``: 640 × 480 frames of ``uavfire.viz.SceneRenderer`` (off-screen, the GL backend
   that ``uavfire.viz.glbackend`` picks: EGL where it loads);
+- ``front_step_over_scenario2``: an env step of scenario 7 with its fire front at full size
+  (every cell more than 2 m from a drone burning and known to the team: ``front_full_step_us``)
+  or growing through the arena (those cells lighting one after another, so the lit set changes
+  every few steps: ``front_growing_step_us``), whichever is slower, over a step of scenario 2
+  (``front_scenario2_step_us``); 2 drones hovering in calm air, chunks interleaved;
+  ``front_burning_cells`` the full front's size.  The issue's goal: at most 1.5;
 - ``eval_workers_speedup``: wall time of ``uavfire eval`` (``evaluate_in_workers``, the orbit
   baseline) with 1 worker over 2, start-up of the worker processes included;
   ``eval_workers_identical``: 1.0 when both summaries are the same.
@@ -67,6 +73,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from uavfire.scenarios import SCENARIOS
 from uavfire.validation import Integer, check_fields
 
 SCALING: dict[str, tuple[int, ...]] = {"drones": (1, 2, 4, 8, 16), "fires": (1, 8, 32), "sims": (1, 2, 4, 8)}
@@ -89,6 +96,7 @@ REQUIRED_KEYS = (
     "ape2_learn_time_over_td3",
     "render_fps",
     "eval_workers_speedup",
+    "front_step_over_scenario2",
 )
 DYNAMICS_KEYS = ("env_steps_per_s", "hover_drift_m", "step_length_m", "stopping_distance_m")
 HOVER_STEPS = 50
@@ -441,6 +449,63 @@ def measure_eval_workers(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     }
 
 
+FRONT_SCENARIO = 7
+FRONT_CLEARANCE = 2.0
+"""Metres around each drone's spawn left unburnt by the bench's full front."""
+
+
+def measure_front(sizes: BenchSizes) -> dict[str, float]:
+    """Scenario 7's step with a full (or growing) front against scenario 2's, in turn."""
+    front_env = _env(FRONT_SCENARIO, num_drones=2, wind_speed=0.0)
+    reference = _env(2, num_drones=2)
+    hold = np.zeros((2, 3))
+
+    def full(growing: bool) -> None:
+        task = front_env.task
+        front, positions = task.front, front_env.physics.drone_positions()[:, :2]
+        gap = front.centres[:, None, :] - positions[None, :, :]
+        far = np.sqrt((gap * gap).sum(axis=2)).min(axis=1) > FRONT_CLEARANCE
+        rng = np.random.default_rng(0)
+        start = task.fire_time
+        span = sizes.env_steps / sizes.repeats * task.control_period
+        front.arrival[far] = start + (rng.uniform(0.0, span, int(far.sum())) if growing else 0.0)
+        front.duration[far] = np.inf
+        task.fires.lit[:] = front.burning(start)
+        task.known[far] = True
+        front_env.physics.set_fires(task.fires.centres, task.fires.lit)
+
+    def chunk(env, count: int, setup=None) -> float:
+        env.reset(seed=0)
+        if setup is not None:
+            setup()
+        started = time.perf_counter()
+        for _ in range(count):
+            _, _, terminated, truncated, _ = env.step(hold)
+            if terminated or truncated:
+                raise RuntimeError("a bench episode ended: the hovering team touched a fire")
+        return (time.perf_counter() - started) / count
+
+    count = max(1, min(sizes.env_steps // sizes.repeats, 299))
+    timings: dict[str, list[float]] = {"scenario2": [], "full": [], "growing": []}
+    chunk(reference, 2)
+    chunk(front_env, 2, lambda: full(False))
+    for _ in range(sizes.repeats):
+        timings["scenario2"].append(chunk(reference, count))
+        timings["full"].append(chunk(front_env, count, lambda: full(False)))
+        timings["growing"].append(chunk(front_env, count, lambda: full(True)))
+    burning = int(front_env.task.fires.lit.sum())
+    front_env.close()
+    reference.close()
+    median = {name: statistics.median(values) for name, values in timings.items()}
+    return {
+        "front_full_step_us": median["full"] * 1e6,
+        "front_growing_step_us": median["growing"] * 1e6,
+        "front_scenario2_step_us": median["scenario2"] * 1e6,
+        "front_step_over_scenario2": max(median["full"], median["growing"]) / median["scenario2"],
+        "front_burning_cells": float(burning),
+    }
+
+
 def measure_render(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     """Frames/s of the off-screen renderer at 640 × 480 (the env steps between frames)."""
     from uavfire.viz.render import SceneRenderer
@@ -702,8 +767,8 @@ def run_bench(
     """Every section (``peer``: and the comparison with gym-pybullet-drones, at its control
     rate ``peer_ctrl_hz``, None: its class default); the report described in the module
     docstring."""
-    if scenario not in range(1, 7):
-        raise ValueError(f"scenario must be 1..6, got {scenario!r}")
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be an int >= 1, got {threads!r}")
     log = log or (lambda message: None)
@@ -714,6 +779,7 @@ def run_bench(
         ("learner", lambda: measure_learner(scenario, sizes, threads)),
         ("render", lambda: measure_render(scenario, sizes)),
         ("evaluation workers", lambda: measure_eval_workers(scenario, sizes)),
+        ("fire front", lambda: measure_front(sizes)),
         ("scaling", lambda: {"scaling": measure_scaling(scenario, sizes)}),
         ("dynamics", lambda: {"dynamics": measure_dynamics(scenario, sizes)}),
     ]

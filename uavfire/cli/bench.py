@@ -58,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
     for name, value in overrides.items():
         if value < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1, got {value}")
-    if args.scenario not in range(1, 7):
-        raise UserError(f"--scenario must be 1..6, got {args.scenario}")
+    from uavfire.scenarios import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        raise UserError(f"--scenario must be one of {sorted(SCENARIOS)}, got {args.scenario}")
     if args.threads < 1:
         raise UserError(f"--threads must be >= 1, got {args.threads}")
     sizes = dataclasses.replace(QUICK if args.quick else FULL, **overrides)

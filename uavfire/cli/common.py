@@ -15,7 +15,7 @@ from uavfire.errors import UserError
 
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     """``--scenario``, ``--checkpoint PATH | --policy NAME``, ``--recipe`` and ``--trust-pickle``."""
-    parser.add_argument("--scenario", type=int, required=True, help="scenario 1..6")
+    parser.add_argument("--scenario", type=int, required=True, help="scenario 1..7")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument(
         "--checkpoint", type=Path, help="a model .zip saved by uavfire train (APE2-TD3 or TD3)"

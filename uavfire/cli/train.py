@@ -21,7 +21,7 @@ from uavfire.training.trainer import Trainer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", type=int, default=None, help="scenario 1..6 (default 5)")
+    parser.add_argument("--scenario", type=int, default=None, help="scenario 1..7 (default 5)")
     parser.add_argument("--episodes", type=int, default=None, help="training episodes (default 1000)")
     parser.add_argument(
         "--episodes-per-level", type=int, default=None, help="episodes per curriculum level (default 200)"

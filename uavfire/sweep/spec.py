@@ -27,6 +27,9 @@ BASELINE_CONFIG = "baseline"
 CONFIGS = (BASELINE_CONFIG,) + tuple(f"no_{name}" for name in COMPONENTS)
 """The paper's 11 configurations: all components on, then each of the ten removed."""
 SCENARIOS = (1, 2, 3, 4, 5, 6)
+"""The default grid: the paper's six (``uavfire.scenarios.PAPER_SCENARIOS``)."""
+ALLOWED_SCENARIOS = (1, 2, 3, 4, 5, 6, 7)
+"""Every scenario a sweep may name (7: the wind-driven front, ``uavfire.front``)."""
 
 SPEC_KEYS = (
     "scenarios",
@@ -155,9 +158,9 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenarios", parse_int_list(list(self.scenarios), "scenarios"))
-        bad = [s for s in self.scenarios if s not in SCENARIOS]
+        bad = [s for s in self.scenarios if s not in ALLOWED_SCENARIOS]
         if bad or not self.scenarios:
-            raise ValueError(f"scenarios must be among 1..6, got {list(self.scenarios)}")
+            raise ValueError(f"scenarios must be among 1..7, got {list(self.scenarios)}")
         object.__setattr__(self, "seeds", parse_seeds(list(self.seeds)))
         object.__setattr__(self, "configs", parse_configs(list(self.configs)))
         if not isinstance(self.train, dict):

@@ -1,7 +1,8 @@
 """The paper's Figure 1: each scenario at reset, drones at their spawn points, in 3-D.
 
 ``uavfire figures scenarios --out DIR`` (dispatched by ``uavfire/cli/figures.py``) writes
-``scenario_<n>.png`` for every scenario and ``scenarios.png``, a 2 × 3 sheet of them.
+``scenario_<n>.png`` for every scenario and ``scenarios.png``, a sheet of them (2 × 3 for the
+paper's six, 2 × 4 with scenario 7).
 """
 
 from __future__ import annotations
@@ -17,13 +18,19 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 SHEET_NAME = "scenarios.png"
-SHEET_LAYOUT = (2, 3)  # rows, columns
+SHEET_LAYOUT = (2, 3)  # rows, columns: the paper's six
+MAX_SHEET_LAYOUT = (2, 4)  # the widest sheet: seven or eight scenarios
+
+
+def sheet_layout(count: int) -> tuple[int, int]:
+    """Rows and columns of a sheet of ``count`` pictures: 2 × 3 up to six, then 2 × 4."""
+    return SHEET_LAYOUT if count <= SHEET_LAYOUT[0] * SHEET_LAYOUT[1] else MAX_SHEET_LAYOUT
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for the PNGs")
     parser.add_argument(
-        "--scenarios", type=int, nargs="+", default=None, help="which scenarios (default: all six)"
+        "--scenarios", type=int, nargs="+", default=None, help="which scenarios (default: all seven)"
     )
     parser.add_argument("--width", type=int, default=800, help="picture width in pixels (default 800)")
     parser.add_argument("--height", type=int, default=600, help="picture height in pixels (default 600)")
@@ -137,7 +144,8 @@ def write_scenario_figures(
         imageio.imwrite(path, picture)
         log.info("wrote %s", path)
         paths.append(path)
-    sheet = write_sheet(pictures, [scenario_title(s) for s in scenarios], out_dir / SHEET_NAME)
+    titles = [scenario_title(s) for s in scenarios]
+    sheet = write_sheet(pictures, titles, out_dir / SHEET_NAME, sheet_layout(len(pictures)))
     log.info("wrote %s", sheet)
     paths.append(sheet)
     return paths
@@ -150,7 +158,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     from uavfire.scenarios import get_scenario
     from uavfire.validation import check_seed
 
-    rows, columns = SHEET_LAYOUT
+    rows, columns = MAX_SHEET_LAYOUT
     for scenario in args.scenarios or ():
         try:
             get_scenario(scenario)
