@@ -115,7 +115,7 @@ class Scenario:
     """Front: live herbaceous moisture, fraction (live woody 0.3 above)."""
     fire_time_scale: float = 1.0
     """Front: fire seconds per flight second (1: real time)."""
-    spot_rate: float = 0.1
+    spot_rate: float = 0.2
     """Front: embers per burning cell per fire minute (none in calm air)."""
     spot_flight_time: float = 1.0
     """Front: median flight time (s) of an ember, log-normal; it lands wind_speed × that downwind."""
