@@ -164,7 +164,7 @@ def test_step_before_reset_raises(make_env):
 def test_bad_render_mode_and_scenario():
     with pytest.raises(ValueError, match="render_mode"):
         uavfire.parallel_env(1, render_mode="human")
-    with pytest.raises(ValueError, match=r"\[1, 2, 3, 4, 5, 6\]"):
+    with pytest.raises(ValueError, match=r"\[1, 2, 3, 4, 5, 6, 7\]"):
         uavfire.parallel_env(9)
 
 

@@ -266,7 +266,7 @@ def test_figures_scenarios_command(tmp_path):
     "extra, message",
     [
         (["--scenarios", "9"], "scenario must be one of"),
-        (["--scenarios", *["1"] * 7], "at most 6 fit the sheet"),
+        (["--scenarios", *["1"] * 9], "at most 8 fit the sheet"),
         (["--width", "0"], "--width must be 16..8192"),
         (["--num-drones", "0"], "--num-drones must be 1..16"),
         (["--camera", "nosuch", "--scenarios", "1", "--width", "32", "--height", "24"], "unknown camera"),
