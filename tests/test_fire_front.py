@@ -394,3 +394,26 @@ def test_front_fields_are_checked_overrides():
     fixed = FireTeamEnv(7, wind_speed=[4.0, 4.0], wind_direction_deg=45)
     fixed.reset(seed=0)
     assert fixed.task.wind == pytest.approx(4.0 * np.array([math.sqrt(0.5), math.sqrt(0.5)]))
+
+
+def test_front_watch_rules_and_eval_rows():
+    from uavfire.evaluation import FRONT_STATISTICS, evaluate
+    from uavfire.front import RECENT_STEPS, FrontWatch
+
+    watch = FrontWatch(4)
+    burning = np.array([True, True, False, False])
+    watch.sensed(0, np.array([True, False, False, False]))
+    watch.record(RECENT_STEPS, burning, 2.0)  # cell 0 seen 20 steps ago: still watched
+    watch.record(RECENT_STEPS + 1, burning, 1.0)  # 21 steps ago: no longer
+    watch.spotted(30, [2, 3])
+    watch.sensed(34, np.array([False, False, True, False]))
+    watch.record(35, np.array([True, True, True, False]), 0.5)  # spot 3 burnt out unseen
+    metrics = watch.metrics()
+    assert metrics["front_seen_share"] == pytest.approx((0.5 + 0.0 + 1 / 3) / 3)
+    assert metrics["front_distance"] == pytest.approx((2.0 + 1.0 + 0.5) / 3)
+    assert (metrics["spots"], metrics["spots_found"], metrics["spot_find_steps"]) == (2, 1, 4.0)
+    summary, rows = evaluate(7, "orbit", episodes=2, overrides={"max_steps": 40}, progress=False)
+    assert all(key in rows[0] for key in FRONT_STATISTICS)
+    assert 0.0 <= summary["front_seen_share"]["mean"] <= 1.0
+    _, plain = evaluate(1, "orbit", episodes=1, overrides={"max_steps": 5}, progress=False)
+    assert not any(key in plain[0] for key in FRONT_STATISTICS)

@@ -258,6 +258,10 @@ class FireTeamEnv:
             "safety_margin": self.task.safety_margin,
         }
 
+    def front_metrics(self) -> dict[str, Any]:
+        """The episode's front-watching figures (``uavfire.front.FrontWatch``); {} without a front."""
+        return {} if self.task.front is None else self.task.watch.metrics()
+
     def set_curriculum_level(self, level: int) -> None:
         self.task.set_curriculum_level(level)
 

@@ -45,6 +45,8 @@ STATISTICS = {  # summary key → row column
     "distance_to_fire": "distance_to_fire",
     "episode_length": "length",
 }
+FRONT_STATISTICS = ("front_seen_share", "front_distance", "spots", "spots_found", "spot_find_steps")
+"""Summarised where the rows have them: a fire front's (``uavfire.front.FrontWatch``)."""
 LAST_CURRICULUM_LEVEL = 5
 
 
@@ -337,6 +339,7 @@ def _run_episodes(
                     "cells_viewed": int(first["tiles_viewed"]),
                     "distance_to_fire": float(np.mean(finite)) if finite else float("nan"),
                     "reward": reward,
+                    **env.front_metrics(),  # spread="front": uavfire.front.FrontWatch's keys
                 }
             )
             bar.set_postfix(success=f"{successes / (done + 1):.2f}", refresh=False)
@@ -364,7 +367,8 @@ def summarize(rows: list[dict[str, Any]], *, scenario: int, policy: str, seed: i
         "no_avoidable_crash_rate": sum(row["crash"] not in ("fire", "boundary") for row in rows) / count,
         "crash_causes": causes,
     }
-    for key, column in STATISTICS.items():
+    front = {key: key for key in FRONT_STATISTICS if rows and key in rows[0]}
+    for key, column in {**STATISTICS, **front}.items():
         values = np.array([row[column] for row in rows], dtype=np.float64)
         values = values[np.isfinite(values)]
         if len(values):
@@ -385,7 +389,7 @@ def format_table(summary: dict[str, Any]) -> str:
             "crash causes", "  ".join(f"{cause} {n}" for cause, n in summary["crash_causes"].items())
         ),
     ]
-    for key in STATISTICS:
+    for key in [key for key in (*STATISTICS, *FRONT_STATISTICS) if key in summary]:
         stat = summary[key]
         if stat["mean"] is None:
             value = "n/a"
@@ -407,7 +411,8 @@ def write_json(path: Path, summary: dict[str, Any]) -> None:
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=ROW_FIELDS, lineterminator="\n")
+    extra = tuple(key for key in (rows[0] if rows else ()) if key not in ROW_FIELDS)  # a front's
+    writer = csv.DictWriter(buffer, fieldnames=ROW_FIELDS + extra, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(path, buffer.getvalue())

@@ -369,3 +369,62 @@ class FireFront:
             self.ignite(point, time)
             lit += 1
         return lit
+
+
+RECENT_STEPS = 20
+"""A burning cell counts as watched when a drone sensed it within this many control steps."""
+
+
+class FrontWatch:
+    """How well a team watches a front over an episode, for ``uavfire eval``:
+
+    - ``front_seen_share``: per step, the share of the burning cells some drone sensed (had
+      within its sensor range) in the last :data:`RECENT_STEPS` steps; the episode's mean;
+    - ``front_distance``: per step, the nearest drone's horizontal distance (m, box to surface)
+      to a burning cell; the episode's mean;
+    - ``spots`` lit, ``spots_found`` (a drone sensed the spot's cell while it burned) and
+      ``spot_find_steps``, the mean steps from a spot's ignition to that first sighting (NaN:
+      none found).
+    """
+
+    def __init__(self, cells: int) -> None:
+        self.last_seen = np.full(cells, -np.inf)
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_seen[:] = -np.inf
+        self.shares: list[float] = []
+        self.distances: list[float] = []
+        self.pending: dict[int, int] = {}  # spot cell → step it lit
+        self.found_after: list[int] = []
+        self.spots = 0
+
+    def sensed(self, step: int, cells: np.ndarray) -> None:
+        """``cells`` (bool, one per cell) were within some drone's sensor range at ``step``."""
+        self.last_seen[cells] = step
+        for cell in [c for c in self.pending if cells[c]]:
+            self.found_after.append(step - self.pending.pop(cell))
+
+    def spotted(self, step: int, cells: list[int]) -> None:
+        """Spots lit in ``cells`` at ``step``."""
+        self.spots += len(cells)
+        for cell in cells:
+            self.pending[cell] = step
+
+    def record(self, step: int, burning: np.ndarray, nearest: float) -> None:
+        """The front at the end of ``step``: ``burning`` cells, the nearest drone's distance."""
+        if burning.any():
+            self.shares.append(float((step - self.last_seen[burning] <= RECENT_STEPS).mean()))
+            self.distances.append(float(nearest))
+        for cell in [c for c in self.pending if not burning[c]]:
+            del self.pending[cell]  # burnt out unseen
+
+    def metrics(self) -> dict[str, float | int]:
+        nan = float("nan")
+        return {
+            "front_seen_share": float(np.mean(self.shares)) if self.shares else nan,
+            "front_distance": float(np.mean(self.distances)) if self.distances else nan,
+            "spots": self.spots,
+            "spots_found": len(self.found_after),
+            "spot_find_steps": float(np.mean(self.found_after)) if self.found_after else nan,
+        }

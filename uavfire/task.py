@@ -16,7 +16,7 @@ import numpy as np
 
 from uavfire import observation as obs_layout
 from uavfire.fire import FireField
-from uavfire.front import FireFront, spread_rules
+from uavfire.front import FireFront, FrontWatch, spread_rules
 from uavfire.reward import ImmediateRewardPredictor, RewardConfig, RewardModel, StepInputs, row_norms
 from uavfire.scenarios import MAX_FIRES, Scenario
 from uavfire.scene import ArenaPhysics
@@ -190,6 +190,7 @@ class FireMonitoringTask:
                     f"got {config.fire_pool_size}"
                 )
             self.fires.centres[:] = self.front.centres
+            self.watch = FrontWatch(self.front.size)
         self.wind = np.zeros(2)
         """This episode's wind (m/s, x-y): the scenario's, drawn at reset."""
         self.reward = RewardModel(reward_config, self.num_drones, physics.arena_size)
@@ -274,7 +275,11 @@ class FireMonitoringTask:
         positions = physics.drone_positions()
         self.previous_positions = positions.copy()
         self.actions = np.zeros((self.num_drones, 3))
-        self._sense(self.surface_distances(positions))  # fires in sensor range at spawn are known
+        surface = self.surface_distances(positions)
+        self._sense(surface)  # fires in sensor range at spawn are known
+        if self.front is not None:
+            self.watch.reset()
+            self.watch.sensed(0, (surface <= self.config.sensor_range).any(axis=0))
         self.viewed[:] = False
         self._view(positions)
 
@@ -310,6 +315,8 @@ class FireMonitoringTask:
                     break
         surface = self.surface_distances(positions)
         discoveries = self._sense(surface)
+        if self.front is not None:
+            self.watch.sensed(self.step_count, (surface <= self.config.sensor_range).any(axis=0))
         self._view(positions)
         if self.front is not None:
             if self._advance_front(positions, rng):
@@ -319,6 +326,8 @@ class FireMonitoringTask:
             physics.set_fires(self.fires.centres, self.fires.lit)
             surface = self.surface_distances(positions)  # the new fires' columns
         distance, nearest = self.fire_distances(positions, surface)
+        if self.front is not None:
+            self.watch.record(self.step_count, self.fires.lit, float(distance.min()))
         rewards, terms = self.reward.compute(
             StepInputs(
                 positions=positions,
@@ -352,7 +361,11 @@ class FireMonitoringTask:
         Returns whether any slot changed."""
         front, now = self.front, self.fire_time
         clearance = self.config.spread_drone_clearance + self.fires.radius
-        self.spots += front.spot(now, self.control_period, rng, positions, clearance)
+        lit = front.spot(now, self.control_period, rng, positions, clearance)
+        if lit:
+            self.spots += lit
+            spots = [front.cell_of(np.array(point[:2])) for point in front.ignitions[-lit:]]
+            self.watch.spotted(self.step_count, spots)
         burning = front.burning(now)
         if np.array_equal(burning, self.fires.lit):
             return False
