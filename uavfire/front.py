@@ -40,9 +40,9 @@ point"; r(0) = H, r(π) = B).
 Growth
 ------
 Huygens' principle with elliptical wavelets (Anderson et al. 1982; Richards 1990), solved
-exactly for a uniform fuel under a uniform wind: the front reaches a point x at
+exactly for a uniform fuel under a uniform wind: the front reaches a point x at::
 
-    T(x) = min over ignitions k of  t_k + (|d| − e d·u) / (a (1 − e²)),    d = x − s_k,
+    T(x) = min over ignitions k of  t_k + (‖d‖ − e d·u) / (a (1 − e²)),    d = x − s_k,
 
 u the unit vector of the wind, s_k and t_k the ignition points and times (the start fire and
 every spot).  No grid stencil distorts the ellipse, and burnt ground needs no special rule: the

@@ -98,31 +98,32 @@ class Scenario:
     ``"front"``, a wind-driven front on the 1 m grid whose burning cells are the fires
     (``uavfire.front``; scenario 7)."""
     wind_speed: float | tuple[float, float] = 0.0
-    """m/s, the 20-ft (6.1 m) wind: it drives the front and acts on the drones (the quadrotor
-    plug-ins' ``wind``; the kinematic drone ignores it).  A pair (low, high): drawn uniformly
-    per episode (scenario 7: 3–6 m/s)."""
+    """The 20-ft (6.1 m) wind in m/s, which drives the front and acts on the drones (the
+    quadrotor plug-ins' steady wind; the kinematic drone ignores it).  A pair (low, high) is
+    drawn uniformly per episode (scenario 7: 3–6 m/s)."""
     wind_direction_deg: float | tuple[float, float] = 0.0
-    """Degrees: the direction the wind blows toward (0 = +x, 90 = +y).  A pair (low, high):
-    drawn uniformly per episode (scenario 7: any direction)."""
+    """The direction the wind blows toward, in degrees (0 = +x, 90 = +y).  A pair (low, high)
+    is drawn uniformly per episode (scenario 7: any direction)."""
     ignition_upwind: float = 0.5
-    """Layout "upwind": the one fire lies upwind of the arena's centre, this fraction of the
+    """The "upwind" layout's one fire lies upwind of the arena's centre, this fraction of the
     way to the arena's edge."""
     fuel_model: str = "GR2"
-    """Front: Behave's fuel model (Scott & Burgan 2005; GR2: low load, dry climate grass)."""
+    """The front's fuel, a Behave standard fuel model (Scott & Burgan 2005; GR2 is low load,
+    dry climate grass)."""
     dead_fuel_moisture: float = 0.06
-    """Front: 1-h dead fuel moisture, fraction (10-h and 100-h one and two points above)."""
+    """The front's 1-h dead fuel moisture, a fraction (10-h and 100-h one and two points above)."""
     live_fuel_moisture: float = 0.9
-    """Front: live herbaceous moisture, fraction (live woody 0.3 above)."""
+    """The front's live herbaceous moisture, a fraction (live woody 0.3 above)."""
     fire_time_scale: float = 1.0
-    """Front: fire seconds per flight second (1: real time)."""
+    """Fire seconds per flight second of the front (1 is real time)."""
     spot_rate: float = 0.2
-    """Front: embers per burning cell per fire minute (none in calm air)."""
+    """Embers each burning cell of the front throws per fire minute (none in calm air)."""
     spot_flight_time: float = 1.0
-    """Front: median flight time (s) of an ember, log-normal; it lands wind_speed × that downwind."""
+    """Median flight time (s) of an ember, log-normal; it lands wind_speed × that downwind."""
     spot_flight_sigma: float = 0.5
-    """Front: log-standard deviation of the ember flight time."""
+    """Log-standard deviation of an ember's flight time."""
     spot_lateral_ratio: float = 0.2
-    """Front: cross-wind standard deviation of an ember's landing point, per metre downwind."""
+    """Cross-wind standard deviation of an ember's landing point, per metre downwind."""
     spawn_x: tuple[float, float] = (2.0, 18.0)
     """x of the left and the right spawn side."""
     spawn_y_left: tuple[float, float] = (0.0, 10.0)

@@ -192,7 +192,7 @@ class FireMonitoringTask:
             self.fires.centres[:] = self.front.centres
             self.watch = FrontWatch(self.front.size)
         self.wind = np.zeros(2)
-        """This episode's wind (m/s, x-y): the scenario's, drawn at reset."""
+        """This episode's wind in m/s (x, y), the scenario's, drawn at reset."""
         self.reward = RewardModel(reward_config, self.num_drones, physics.arena_size)
         self.box_half = float(physics.box_half_extent[0])
         dynamics = physics.dynamics
