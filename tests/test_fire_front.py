@@ -417,3 +417,13 @@ def test_front_watch_rules_and_eval_rows():
     assert 0.0 <= summary["front_seen_share"]["mean"] <= 1.0
     _, plain = evaluate(1, "orbit", episodes=1, overrides={"max_steps": 5}, progress=False)
     assert not any(key in plain[0] for key in FRONT_STATISTICS)
+
+
+def test_the_front_growth_figure(tmp_path):
+    import imageio.v2 as iio
+
+    from uavfire.viz.scenario_figures import write_front_growth
+
+    path = write_front_growth(tmp_path / "front_growth.png", seed=0, steps=(0, 150, 300))
+    picture = iio.imread(path)
+    assert picture.shape[1] > picture.shape[0] and picture.std() > 10.0

@@ -2,7 +2,9 @@
 
 ``uavfire figures scenarios --out DIR`` (dispatched by ``uavfire/cli/figures.py``) writes
 ``scenario_<n>.png`` for every scenario and ``scenarios.png``, a sheet of them (2 × 3 for the
-paper's six, 2 × 4 with scenario 7).
+paper's six, 2 × 4 with scenario 7); with scenario 7, ``front_growth.png``: its front (the
+seeded wind, ignition and spots, drones left out) every 60 steps of an episode, unburnt, burning
+and burnt cells (:func:`write_front_growth`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 SHEET_NAME = "scenarios.png"
+FRONT_NAME = "front_growth.png"
+FRONT_SCENARIO = 7
+FRONT_STEPS = (0, 60, 120, 180, 240, 300)
 SHEET_LAYOUT = (2, 3)  # rows, columns: the paper's six
 MAX_SHEET_LAYOUT = (2, 4)  # the widest sheet: seven or eight scenarios
 
@@ -148,7 +153,74 @@ def write_scenario_figures(
     sheet = write_sheet(pictures, titles, out_dir / SHEET_NAME, sheet_layout(len(pictures)))
     log.info("wrote %s", sheet)
     paths.append(sheet)
+    if FRONT_SCENARIO in scenarios:
+        paths.append(write_front_growth(out_dir / FRONT_NAME, seed=seed))
+        log.info("wrote %s", paths[-1])
     return paths
+
+
+def write_front_growth(path: Path, seed: int = 0, steps: Sequence[int] = FRONT_STEPS) -> Path:
+    """Scenario 7's front at ``steps`` of an episode reset with ``seed``: its wind, ignition and
+    spots as the env draws them (the spots' drone clearance aside), one panel per step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    from uavfire.front import FireFront, spread_rules
+    from uavfire.scenarios import ARENA_SIZE, get_scenario
+    from uavfire.task import TaskConfig, front_grid_shape
+
+    scenario = get_scenario(FRONT_SCENARIO)
+    rng = np.random.default_rng(seed)
+    scenario.draw_spawns(2, rng)  # the env's draws, in the env's order
+    speed, direction = scenario.draw_wind(rng)
+    front = FireFront(front_grid_shape(ARENA_SIZE))
+    front.reset(spread_rules(scenario, speed, direction), scenario.initial_fires(2, rng, direction))
+    period = TaskConfig().control_period
+    states = {}
+    for step in range(max(steps) + 1):
+        if step:
+            rng.uniform(size=2)  # the env's per-step random-crash draw, two drones
+            front.spot(step * period, period, rng, np.zeros((0, 2)), 0.0)
+        if step in steps:
+            time = step * period
+            state = front.burning(time).astype(int) + 2 * front.burnt(time)
+            states[step] = state.reshape(front.shape).T  # rows y, columns x
+    colours = ListedColormap([(0.42, 0.55, 0.3), (1.0, 0.35, 0.05), (0.25, 0.12, 0.08)])
+    columns = 3
+    rows = -(-len(steps) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 2.4 * rows), squeeze=False)
+    width, depth, _ = ARENA_SIZE
+    angle = np.radians(direction)
+    for axis in axes.ravel():
+        axis.set_axis_off()
+    for axis, step in zip(axes.ravel(), steps):
+        axis.set_axis_on()
+        axis.imshow(states[step], origin="lower", extent=(0, width, 0, depth), cmap=colours, vmin=0, vmax=2)
+        spots = [(x, y) for x, y, t in front.ignitions[1:] if t <= step * period]
+        if spots:
+            axis.plot(*np.array(spots).T, "w+", markersize=6)
+        axis.annotate(
+            "",
+            xy=(10 + 2 * np.cos(angle), 5 + 2 * np.sin(angle)),
+            xytext=(10, 5),
+            arrowprops={"arrowstyle": "->", "color": "white", "lw": 1.5},
+        )
+        axis.set_title(f"step {step} ({step * period:.0f} s)", fontsize=10)
+        axis.set_xticks([0, 5, 10, 15, 20])
+        axis.set_yticks([0, 5, 10])
+    figure.suptitle(
+        f"Scenario 7 front, seed {seed}: wind {speed:.1f} m/s toward {direction % 360:.0f}° (arrow), "
+        "GR2; green unburnt, orange burning, dark burnt, + spots",
+        fontsize=10,
+    )
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
 
 
 def check_arguments(args: argparse.Namespace) -> None:
