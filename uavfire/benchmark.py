@@ -467,12 +467,13 @@ def measure_front(sizes: BenchSizes) -> dict[str, float]:
         far = np.sqrt((gap * gap).sum(axis=2)).min(axis=1) > FRONT_CLEARANCE
         rng = np.random.default_rng(0)
         start = task.fire_time
-        span = sizes.env_steps / sizes.repeats * task.control_period
+        span = count * task.control_period  # a growing front is full by the chunk's end
         front.arrival[far] = start + (rng.uniform(0.0, span, int(far.sum())) if growing else 0.0)
         front.duration[far] = np.inf
         task.fires.lit[:] = front.burning(start)
         task.known[far] = True
         front_env.physics.set_fires(task.fires.centres, task.fires.lit)
+        burning.append(int(far.sum()))
 
     def chunk(env, count: int, setup=None) -> float:
         env.reset(seed=0)
@@ -486,6 +487,7 @@ def measure_front(sizes: BenchSizes) -> dict[str, float]:
         return (time.perf_counter() - started) / count
 
     count = max(1, min(sizes.env_steps // sizes.repeats, 299))
+    burning: list[int] = []
     timings: dict[str, list[float]] = {"scenario2": [], "full": [], "growing": []}
     chunk(reference, 2)
     chunk(front_env, 2, lambda: full(False))
@@ -493,7 +495,6 @@ def measure_front(sizes: BenchSizes) -> dict[str, float]:
         timings["scenario2"].append(chunk(reference, count))
         timings["full"].append(chunk(front_env, count, lambda: full(False)))
         timings["growing"].append(chunk(front_env, count, lambda: full(True)))
-    burning = int(front_env.task.fires.lit.sum())
     front_env.close()
     reference.close()
     median = {name: statistics.median(values) for name, values in timings.items()}
@@ -502,7 +503,7 @@ def measure_front(sizes: BenchSizes) -> dict[str, float]:
         "front_growing_step_us": median["growing"] * 1e6,
         "front_scenario2_step_us": median["scenario2"] * 1e6,
         "front_step_over_scenario2": max(median["full"], median["growing"]) / median["scenario2"],
-        "front_burning_cells": float(burning),
+        "front_burning_cells": float(max(burning)),
     }
 
 
