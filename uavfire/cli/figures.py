@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sweep_parser.set_defaults(_figures=_sweep_figures)
     scenarios = _scenario_module()
     if scenarios is not None:
-        scenario_parser = subcommands.add_parser("scenarios", help="top views of the six scenarios")
+        scenario_parser = subcommands.add_parser("scenarios", help="the scenarios at reset, 7's front")
         scenarios.add_arguments(scenario_parser)
         scenario_parser.set_defaults(_figures=scenarios.run)
 
