@@ -82,7 +82,8 @@ class TaskConfig:
     fire_below_range: float = 1.0
     """The fire-below flag is set within this horizontal distance of a fire surface (m)."""
     fire_pool_size: int = 32
-    """Preallocated fire slots: caps the spreading fire, holds the 20-fire wall."""
+    """Preallocated fire slots: caps the spreading fire, holds the 20-fire wall.  Under
+    ``spread="front"`` the pool is the 200 cells of the floor (the env sets it)."""
     spread_drone_clearance: float = 1.0
     """A spreading fire never lights within this distance of a drone's centre (m)."""
     dynamics: str = "f450"
