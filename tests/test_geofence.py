@@ -1,6 +1,6 @@
 """The geofence under adversarial commands: whatever the policy asks for (actions in [-1, 1]^3),
 no drone reaches a face, in every scenario, for both quadrotor airframes; and far from the
-faces the fence leaves flight as it was.  ``eval/geofence_stress.py`` measures the same
+faces the fence leaves flight as it was.  ``uavfire/geofence_stress.py`` measures the same
 families at length (more sequences, every period, clearances and tilts)."""
 
 import itertools

@@ -12,9 +12,9 @@ first contact.
 
 Run from the repository root (it imports the ``uavfire`` of the checkout it lives in):
 
-    python eval/geofence_stress.py                     # every family, scenarios 1-6, f450 + cf2
-    python eval/geofence_stress.py --families dash,random1 --scenarios 1 --models f450
-    python eval/geofence_stress.py --repeats 8 --json out.json   # more random draws; every row
+    python -m uavfire.geofence_stress                     # every family, scenarios 1-6, f450 + cf2
+    python -m uavfire.geofence_stress --families dash,random1 --scenarios 1 --models f450
+    python -m uavfire.geofence_stress --repeats 8 --json out.json   # more random draws; every row
 
 Families (``k`` the period in control steps, 1, 2, 5 and 10; ±1 is a full stick; faces x-, x+,
 y-, y+, z- (floor), z+ (ceiling)):
@@ -36,17 +36,13 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from uavfire.env import FireTeamEnv  # noqa: E402
+from uavfire.env import FireTeamEnv
 
 FACES = {"x-": (0, -1.0), "x+": (0, 1.0), "y-": (1, -1.0), "y+": (1, 1.0), "z-": (2, -1.0), "z+": (2, 1.0)}
 PERIODS = (1, 2, 5, 10)
