@@ -388,7 +388,7 @@ def test_one_seed_rule_for_every_command(command, seed, ok, tmp_path: Path, monk
         raise Validated
 
     monkeypatch.setattr(Trainer, "train", stop)
-    monkeypatch.setattr(uavfire.cli.eval, "evaluate", stop)
+    monkeypatch.setattr(uavfire.cli.eval, "evaluate_in_workers", stop)
     monkeypatch.setattr(uavfire.viz.video, "record_episodes", stop)
     argv = {
         "train": ["train", "--scenario", "6", "--out", str(tmp_path / "out")],
