@@ -197,7 +197,7 @@ def stopped(monkeypatch, tmp_path):
     from uavfire.training.trainer import Trainer
 
     monkeypatch.setattr(Trainer, "_make_env", _stop)
-    monkeypatch.setattr(uavfire.cli.eval, "evaluate", _stop)
+    monkeypatch.setattr(uavfire.cli.eval, "evaluate_in_workers", _stop)
     monkeypatch.setattr(uavfire.viz.video, "record_episodes", _stop)
     monkeypatch.setattr(uavfire.viz.scenario_figures, "write_scenario_figures", _stop)
     monkeypatch.setattr(uavfire.benchmark, "run_bench", _stop)
