@@ -52,6 +52,18 @@ def test_ranking_is_success_then_safety_fires_cells_and_the_later_episode():
     assert selection.rank_key({**row(1, 1.0), "cells_viewed_mean": ""})[3] == float("-inf")
 
 
+def test_a_learned_pilots_run_ranks_by_the_team_plus_the_actor_alone():
+    # the numbers of a 400-episode scenario-5 run (issue 26): the last model's team crashed once
+    # more on validation, but its actor alone flew without an avoidable crash
+    early = {**row(100, 0.75, fires=17.5), "actor_success_rate": 0.0, "actor_no_avoidable_crash_rate": 0.25}
+    late = {**row(400, 0.65, crash_free=0.9), "actor_success_rate": 0.7, "actor_no_avoidable_crash_rate": 1.0}
+    assert max([early, late], key=selection.rank_key)["episode"] == 400
+    assert selection.rank_key(late)[:2] == pytest.approx((1.35, 1.9))
+    # without the actor's columns (a plain TD3 or paper-recipe run) the team's alone decide
+    plain = [row(100, 0.75, fires=17.5), row(400, 0.65, crash_free=0.9)]
+    assert max(plain, key=selection.rank_key)["episode"] == 100
+
+
 def test_kept_models_are_every_nth_and_the_last(tmp_path: Path):
     (tmp_path / "models").mkdir()
     for n in (50, 100, 150, 200, 250):

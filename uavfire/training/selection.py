@@ -62,19 +62,13 @@ ACTOR_METRICS = ("actor_success_rate", "actor_no_avoidable_crash_rate")
 """The same model's actor flying alone (``--selection actor``): measured for a run whose actor
 learns to fly alone (``actor_distill`` > 0), empty otherwise."""
 COLUMNS = ("episode", "model", "sha256", "episodes", "seed", *METRICS, *ACTOR_METRICS)
-RANKING = (
-    "success_rate",
-    "no_avoidable_crash_rate",
-    *ACTOR_METRICS,
-    "fires_seen_mean",
-    "cells_viewed_mean",
-    "episode",
-)
-"""Columns compared in turn, highest wins (an empty one ties)."""
+RANKING = ("success_rate", "no_avoidable_crash_rate", "fires_seen_mean", "cells_viewed_mean", "episode")
+"""Columns compared in turn, highest wins; where the actor alone was measured, the first two
+are the team's plus the actor's own (an empty actor column counts 0)."""
 RULE = (
     "among trained models (at least one gradient step), highest success rate, then "
-    "no-avoidable-crash rate, the actor's own success and no-avoidable-crash rates (a learned "
-    "pilot's run), fires seen, cells viewed, later episode"
+    "no-avoidable-crash rate (for a learned pilot's run: the team's plus the actor's own), "
+    "fires seen, cells viewed, later episode"
 )
 
 
@@ -108,14 +102,20 @@ def trained_models(
 
 def rank_key(row: dict[str, Any]) -> tuple[float, ...]:
     """The sort key of a validation row under :data:`RANKING` (a missing value ranks lowest)."""
+
+    def number(column: str, missing: float) -> float:
+        try:
+            value = float(row.get(column))  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return missing
+        return value if value == value else missing
+
     key = []
     for column in RANKING:
-        value = row.get(column)
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            number = float("-inf")
-        key.append(number if number == number else float("-inf"))
+        value = number(column, float("-inf"))
+        if f"actor_{column}" in ACTOR_METRICS:
+            value += number(f"actor_{column}", 0.0)
+        key.append(value)
     return tuple(key)
 
 
