@@ -274,22 +274,6 @@ class APE2Policy(TD3Policy):
         return th.as_tensor(chosen, dtype=actions.dtype, device=actions.device)
 
 
-def select_action(
-    critic: Any,
-    observations: th.Tensor,
-    obs_np: np.ndarray,
-    actor_actions: np.ndarray,
-    settings: APE2Settings,
-    rng: np.random.Generator | None,
-    candidate_scorer: CandidateScorer | None,
-    previous: np.ndarray | None,
-) -> np.ndarray:
-    """The argmax candidate per row (B, 3), in [−1, 1]."""
-    return choose_candidates(
-        critic, observations, obs_np, actor_actions, settings, rng, candidate_scorer, previous
-    )[0]
-
-
 def choose_candidates(
     critic: Any,
     observations: th.Tensor,
