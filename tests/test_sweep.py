@@ -339,9 +339,10 @@ def test_tiny_sweep_writes_tables_and_figures_and_reruns_nothing(local_ray, tmp_
     ]
     table = (out / "results.md").read_text()
     header = (
-        "| untrained network: success, fires, cells, m | actor alone: success, no avoidable crash, m (IQM) |"
+        "| untrained network: success, fires, cells, m | actor alone: success, no avoidable crash, m (IQM) "
+        "| watched fraction, nearest distance (m) (IQM) |"
     )
-    assert header + "\n" + "| --- " * 12 + "|\n" in table
+    assert header + "\n" + "| --- " * 13 + "|\n" in table
     distance = untrained["distance_to_fire"]["mean"]
     outcome = (
         f"{100 * untrained['success_rate']:.1f} %, {untrained['fires_seen']['mean']:.1f}, "

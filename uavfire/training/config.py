@@ -116,7 +116,7 @@ class TrainConfig:
     actor_q_weight: float = 0.0
     """α of the distilling actor loss, TD3+BC's weight of the normalised −Q_1 term
     (``APE2TD3``'s ``distill_q_weight``); 0: pure distillation."""
-    actor_episode_share: float = 0.5
+    actor_episode_share: float = 0.8
     """Beyond the paper: share of training episodes after the warm-up in which the actor flies
     alone and APE2 only labels the states it reaches (DAgger; ``APE2TD3``'s
     ``actor_episode_share``).  0: APE2 executes every step (the paper)."""
