@@ -314,7 +314,13 @@ _WORKER: dict[str, Any] = {}
 
 
 def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) -> None:
+    import torch as th
+
     from uavfire.env import FireTeamEnv
+
+    # one thread a worker: torch's default (a thread a core) in every worker oversubscribes
+    # the cores, and its spinning threads made 2 workers 3 × slower than one process
+    th.set_num_threads(1)
 
     policy, overrides = build()
     env_overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(overrides or {})}
