@@ -150,28 +150,7 @@ def control_step(
             # is: a swinging attitude costs lift, and there is no height left to lose.
             tan_tilt = gains[G_FLOOR_TAN] + (tilt_limit / g - gains[G_FLOOR_TAN]) * max(height, 0.0) / band
             tilt_cap = min(tilt_limit, tan_tilt * (g + az))
-        if bx != 0.0 or by != 0.0:
-            # A braking axis commands at least the guard's deceleration and keeps it within
-            # the tilt; the other axis gets what the tilt leaves.
-            if bx > 0.0:
-                ax = max(ax, min(bx, tilt_cap))
-            elif bx < 0.0:
-                ax = min(ax, max(bx, -tilt_cap))
-            if by > 0.0:
-                ay = max(ay, min(by, tilt_cap))
-            elif by < 0.0:
-                ay = min(ay, max(by, -tilt_cap))
-            if by == 0.0:
-                ax = min(max(ax, -tilt_cap), tilt_cap)
-                spare = math.sqrt(tilt_cap * tilt_cap - ax * ax)
-                ay = min(max(ay, -spare), spare)
-            elif bx == 0.0:
-                ay = min(max(ay, -tilt_cap), tilt_cap)
-                spare = math.sqrt(tilt_cap * tilt_cap - ay * ay)
-                ax = min(max(ax, -spare), spare)
-        horizontal = math.hypot(ax, ay)
-        if horizontal > tilt_cap:
-            ax, ay = ax * tilt_cap / horizontal, ay * tilt_cap / horizontal
+        ax, ay = _tilt_limited(ax, ay, bx, by, tilt_cap)
         m = const[i, C_MASS]
         fx, fy, fz = m * ax - dx, m * ay - dy, m * (az + g) - dz
         cap = const[i, C_CAP]
@@ -340,6 +319,33 @@ def _guard(position, velocity, low, high, deceleration, limit, lag):
     return -need if velocity > 0.0 else need
 
 
+def _tilt_limited(ax, ay, bx, by, tilt_cap):
+    """The horizontal acceleration (ax, ay) within the tilt ``tilt_cap`` (m/s²), the guard's
+    braking (bx, by; 0 where an axis is not braked) first: a braking axis commands at least
+    its deceleration and keeps it within the tilt, the other axis gets what the tilt leaves."""
+    if bx != 0.0 or by != 0.0:
+        if bx > 0.0:
+            ax = max(ax, min(bx, tilt_cap))
+        elif bx < 0.0:
+            ax = min(ax, max(bx, -tilt_cap))
+        if by > 0.0:
+            ay = max(ay, min(by, tilt_cap))
+        elif by < 0.0:
+            ay = min(ay, max(by, -tilt_cap))
+        if by == 0.0:
+            ax = min(max(ax, -tilt_cap), tilt_cap)
+            spare = math.sqrt(tilt_cap * tilt_cap - ax * ax)
+            ay = min(max(ay, -spare), spare)
+        elif bx == 0.0:
+            ay = min(max(ay, -tilt_cap), tilt_cap)
+            spare = math.sqrt(tilt_cap * tilt_cap - ay * ay)
+            ax = min(max(ax, -spare), spare)
+    horizontal = math.hypot(ax, ay)
+    if horizontal > tilt_cap:
+        ax, ay = ax * tilt_cap / horizontal, ay * tilt_cap / horizontal
+    return ax, ay
+
+
 @functools.cache
 def kernel():
     """``control_step`` compiled by numba (cached on disk: a few seconds the first time on a
@@ -348,9 +354,10 @@ def kernel():
         raise ValueError("the compiled quadrotor controller needs numba (pip install numba)")
     import numba
 
-    global _fenced, _guard
+    global _fenced, _guard, _tilt_limited
     _fenced = numba.njit(cache=True, inline="always")(_fenced)
     _guard = numba.njit(cache=True, inline="always")(_guard)
+    _tilt_limited = numba.njit(cache=True, inline="always")(_tilt_limited)
     return numba.njit(cache=True)(control_step)
 
 

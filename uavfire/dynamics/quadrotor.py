@@ -670,28 +670,7 @@ class QuadrotorDynamics(DroneDynamics):
                 # The floor band: the desired tilt narrows toward FLOOR_TILT_DEG, whatever az is.
                 tan_tilt = floor_tan + (tilt_limit / g - floor_tan) * max(height, 0.0) / band_height
                 tilt_cap = min(tilt_limit, tan_tilt * (g + az))
-            if bx != 0.0 or by != 0.0:
-                # A braking axis commands at least the guard's deceleration, within the tilt;
-                # the other horizontal axis gets what the tilt leaves.
-                if bx > 0.0:
-                    ax = max(ax, min(bx, tilt_cap))
-                elif bx < 0.0:
-                    ax = min(ax, max(bx, -tilt_cap))
-                if by > 0.0:
-                    ay = max(ay, min(by, tilt_cap))
-                elif by < 0.0:
-                    ay = min(ay, max(by, -tilt_cap))
-                if by == 0.0:
-                    ax = min(max(ax, -tilt_cap), tilt_cap)
-                    spare = math.sqrt(tilt_cap * tilt_cap - ax * ax)
-                    ay = min(max(ay, -spare), spare)
-                elif bx == 0.0:
-                    ay = min(max(ay, -tilt_cap), tilt_cap)
-                    spare = math.sqrt(tilt_cap * tilt_cap - ay * ay)
-                    ax = min(max(ax, -spare), spare)
-            horizontal = math.hypot(ax, ay)
-            if horizontal > tilt_cap:
-                ax, ay = ax * tilt_cap / horizontal, ay * tilt_cap / horizontal
+            ax, ay = cascade._tilt_limited(ax, ay, bx, by, tilt_cap)
             m = self._mass_list[i]
             fx, fy, fz = m * ax - dx, m * ay - dy, m * (az + g) - dz
             # Thrust-vector limit, vertical first (binds on weak airframes only): past it the
