@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from uavfire.dynamics import cascade
+from uavfire.geofence_stress import stress_env
 
 FACES = [(axis, sign) for axis in range(3) for sign in (-1.0, 1.0)]  # x-, x+, y-, y+, floor, ceiling
 PERIODS = (1, 2, 5, 10)
@@ -53,20 +54,15 @@ def adversarial_sequences(scenario: int) -> list:
 @pytest.mark.skipif(not cascade.NUMBA, reason="numba is not installed (the scalar path is too slow here)")
 @pytest.mark.parametrize("model", ["f450", "cf2"])
 @pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5, 6])
-def test_no_command_sequence_reaches_a_face(make_env, scenario, model):
-    env = make_env(
-        scenario,
-        num_drones=DRONES,
-        seed=scenario,
-        dynamics=model,
-        crash_probability=0.0,
-        spread_probability=0.0,
-        spawn_jitter=0.0,  # scenario 3 spawns 16 drones up to its walls; jitter would start some outside
-    )
-    env.reset()
-    fires = env.task.fires
-    env.physics.set_fires(fires.centres, np.zeros_like(fires.lit))  # parked: only the faces remain
-    env.physics.forward()
+def test_no_command_sequence_reaches_a_face(scenario, model):
+    env = stress_env(scenario, model, DRONES, seed=scenario)  # only the faces remain to hit
+    try:
+        _fly_adversarial(env, scenario)
+    finally:
+        env.close()
+
+
+def _fly_adversarial(env, scenario: int) -> None:
     sequences = adversarial_sequences(scenario)
     size = env.physics.arena_size
     closest = np.inf

@@ -109,13 +109,12 @@ FAMILIES = (
 CORNERS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
 
 
-def fly_batch(scenario: int, model: str, batch: list[Sequence], seed: int, steps: int = STEPS) -> list[dict]:
-    """Fly ``batch`` (one sequence per drone) side by side; one row per drone: the control
-    step of its first boundary contact (None if never), its clearance and tilt."""
-    n = len(batch)
+def stress_env(scenario: int, model: str, drones: int, seed: int) -> FireTeamEnv:
+    """A reset env of ``drones`` drones of ``model`` with only the arena's faces to hit: no
+    random crash, no spread, every fire parked, no spawn jitter."""
     env = FireTeamEnv(
         scenario,
-        num_drones=n,
+        num_drones=drones,
         seed=seed,
         dynamics=model,
         crash_probability=0.0,
@@ -123,9 +122,18 @@ def fly_batch(scenario: int, model: str, batch: list[Sequence], seed: int, steps
         spawn_jitter=0.0,  # scenario 3 spawns 16 drones up to its walls; jitter would start some outside
     )
     env.reset()
+    fires = env.task.fires
+    env.physics.set_fires(fires.centres, np.zeros_like(fires.lit))  # park them all
+    env.physics.forward()
+    return env
+
+
+def fly_batch(scenario: int, model: str, batch: list[Sequence], seed: int, steps: int = STEPS) -> list[dict]:
+    """Fly ``batch`` (one sequence per drone) side by side; one row per drone: the control
+    step of its first boundary contact (None if never), its clearance and tilt."""
+    n = len(batch)
+    env = stress_env(scenario, model, n, seed)
     physics, task = env.physics, env.task
-    physics.set_fires(task.fires.centres, np.zeros_like(task.fires.lit))  # park them all
-    physics.forward()
     model_, data = physics.model, physics.data
     geoms = np.array(
         [mujoco.mj_name2id(model_, mujoco.mjtObj.mjOBJ_GEOM, f"drone_{i}/collision_box") for i in range(n)]
