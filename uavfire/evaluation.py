@@ -183,36 +183,65 @@ def evaluate(
     with the env and ``seed``.  A policy with a ``reset()`` method is reset at each episode start.
     ``overrides`` go to ``FireTeamEnv`` on top of ``curriculum_level=5``.  ``label``
     names the policy in the summary (default: the baseline name)."""
-    from uavfire.agents.policy import TeamPolicy
-    from uavfire.env import FireTeamEnv
     from uavfire.scenarios import get_scenario
 
     get_scenario(scenario)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int of at least 1, got {episodes!r}")
-    env_overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(overrides or {})}
-    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **env_overrides)
+    if label is None:
+        label = policy if isinstance(policy, str) else getattr(policy, "__name__", "policy")
+    env, team = _env_and_team(scenario, policy, overrides, num_drones, seed)
     try:
-        if isinstance(policy, str):
-            from uavfire.baselines import make_baseline
-
-            team = make_baseline(policy, env, seed=seed)
-            label = policy if label is None else label
-        else:
-            team = policy(env, seed)
-            label = getattr(policy, "__name__", "policy") if label is None else label
-        counts = team.family_counts() if isinstance(team, TeamPolicy) else None
-        rows = _run_episodes(env, team, episodes, seed, progress)
+        rows, counts, selection = _run_block(env, team, range(episodes), seed, progress)
     finally:
         env.close()
+    return _summary(rows, scenario, label, seed, counts, selection), rows
+
+
+def _env_and_team(
+    scenario: int, policy: str | Callable, overrides: dict[str, Any] | None, num_drones: int, seed: int
+) -> tuple[Any, Callable]:
+    """The evaluation env (last curriculum level, ``overrides`` on top) and the team policy of
+    ``policy`` (a baseline name or a factory) in it."""
+    from uavfire.env import FireTeamEnv
+
+    env_overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(overrides or {})}
+    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **env_overrides)
+    if isinstance(policy, str):
+        from uavfire.baselines import make_baseline
+
+        return env, make_baseline(policy, env, seed=seed)
+    return env, policy(env, seed)
+
+
+def _run_block(
+    env, team: Callable, episodes: range, seed: int, progress: bool
+) -> tuple[list[dict[str, Any]], Any, str | None]:
+    """The rows of ``episodes``, the candidate-family counts of their executed actions (None
+    unless a trained model acts by APE2 selection) and the trained model's selection (None
+    for a baseline)."""
+    from uavfire.agents.policy import TeamPolicy
+
+    trained = isinstance(team, TeamPolicy)
+    before = team.family_counts() if trained else None
+    rows = _run_episodes(env, team, episodes, seed, progress)
+    counts = None if before is None else team.family_counts() - before
+    return rows, counts, team.selection if trained else None
+
+
+def _summary(
+    rows: list[dict[str, Any]], scenario: int, label: str, seed: int, counts: Any, selection: str | None
+) -> dict[str, Any]:
+    """:func:`summarize`, with a trained model's ``selection`` and, under APE2 selection, its
+    ``candidate_shares``."""
     summary = summarize(rows, scenario=scenario, policy=label, seed=seed)
-    if isinstance(team, TeamPolicy):
-        summary["selection"] = team.selection
+    if selection is not None:
+        summary["selection"] = selection
         if counts is not None:
             from uavfire.agents.ape2 import family_shares
 
-            summary["candidate_shares"] = family_shares(team.family_counts() - counts)
-    return summary, rows
+            summary["candidate_shares"] = family_shares(counts)
+    return summary
 
 
 def default_workers(episodes: int) -> int:
@@ -265,7 +294,6 @@ def evaluate_in_workers(
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
-    import numpy as np
     from tqdm import tqdm
 
     if label is None:
@@ -299,14 +327,7 @@ def evaluate_in_workers(
                 bar.update(len(block_rows))
     finally:
         bar.close()
-    summary = summarize(rows, scenario=scenario, policy=label, seed=seed)
-    if selection is not None:
-        summary["selection"] = selection
-        if counts is not None:
-            from uavfire.agents.ape2 import family_shares
-
-            summary["candidate_shares"] = family_shares(np.asarray(counts))
-    return summary, rows
+    return _summary(rows, scenario, label, seed, counts, selection), rows
 
 
 _WORKER: dict[str, Any] = {}
@@ -316,40 +337,21 @@ _WORKER: dict[str, Any] = {}
 def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) -> None:
     import torch as th
 
-    from uavfire.env import FireTeamEnv
-
     # one thread a worker: torch's default (a thread a core) in every worker oversubscribes
     # the cores, and its spinning threads made 2 workers 3 × slower than one process
     th.set_num_threads(1)
 
     policy, overrides = build()
-    env_overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(overrides or {})}
-    env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **env_overrides)
-    if isinstance(policy, str):
-        from uavfire.baselines import make_baseline
-
-        team = make_baseline(policy, env, seed=seed)
-    else:
-        team = policy(env, seed)
+    env, team = _env_and_team(scenario, policy, overrides, num_drones, seed)
     _WORKER.update(env=env, team=team, seed=seed)
 
 
 def _worker_block(start: int, stop: int) -> tuple[list[dict[str, Any]], Any, str | None]:
-    """Episodes ``start``..``stop`` − 1 in this worker: their rows, the candidate-family
-    counts of their executed actions (None unless under APE2 selection) and the selection."""
-    from uavfire.agents.policy import TeamPolicy
-
-    team = _WORKER["team"]
-    trained = isinstance(team, TeamPolicy)
-    before = team.family_counts() if trained else None
-    rows = _run_episodes(_WORKER["env"], team, range(start, stop), _WORKER["seed"], False)
-    counts = None if before is None else team.family_counts() - before
-    return rows, counts, team.selection if trained else None
+    """:func:`_run_block` of episodes ``start``..``stop`` − 1 in this worker."""
+    return _run_block(_WORKER["env"], _WORKER["team"], range(start, stop), _WORKER["seed"], False)
 
 
-def _run_episodes(
-    env, team: Callable, episodes: int | range, seed: int, progress: bool
-) -> list[dict[str, Any]]:
+def _run_episodes(env, team: Callable, episodes: range, seed: int, progress: bool) -> list[dict[str, Any]]:
     import numpy as np
     from tqdm import tqdm
 
@@ -357,7 +359,6 @@ def _run_episodes(
 
     rows: list[dict[str, Any]] = []
     successes = 0
-    episodes = range(episodes) if isinstance(episodes, int) else episodes
     bar = tqdm(total=len(episodes), unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
     try:
         for done, episode in enumerate(episodes):
