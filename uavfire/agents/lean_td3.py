@@ -290,6 +290,17 @@ class _Batch:
         return self.outputs[6]
 
 
+def _distill_weights(model: Any) -> tuple[float, float]:
+    """β and α of the model's distilling actor loss (``APE2TD3``'s ``distill`` and
+    ``distill_q_weight``; 0 and 0 for a model without them)."""
+    return float(getattr(model, "distill", 0.0)), float(getattr(model, "distill_q_weight", 0.0))
+
+
+def _labels(model: Any) -> np.ndarray | None:
+    """The model's APE2 labels beside its replay buffer, where its actor distils them."""
+    return getattr(model, "label_actions", None) if _distill_weights(model)[0] else None
+
+
 class LeanUpdate:
     """The lean update of one SB3 ``TD3`` model (rebuilt by :func:`lean_train` when the model's
     policy, optimizer state or replay buffer is replaced)."""
@@ -310,10 +321,9 @@ class LeanUpdate:
         ]
         self.actor_adam = _Adam(model.actor.optimizer)
         self.critic_adam = _Adam(model.critic.optimizer)
-        self.labels = getattr(model, "label_actions", None) if getattr(model, "distill", 0.0) else None
+        self.labels = _labels(model)
         self.batch = _Batch(model.replay_buffer, batch_size, self.labels)
-        self.distill = float(getattr(model, "distill", 0.0))
-        self.distill_q_weight = float(getattr(model, "distill_q_weight", 0.0))
+        self.distill, self.distill_q_weight = _distill_weights(model)
         if self.distill and self.labels is None:
             raise ValueError("distillation needs the model's label_actions beside the replay buffer")
         self.obs_dim = int(model.observation_space.shape[0])
@@ -328,8 +338,8 @@ class LeanUpdate:
             and model.policy is self.policy
             and self.actor_adam.valid()
             and self.critic_adam.valid()
-            and self.batch.valid(model.replay_buffer, batch_size, self.labels)
-            and self.labels is (getattr(model, "label_actions", None) if self.distill else None)
+            and self.batch.valid(model.replay_buffer, batch_size, _labels(model))
+            and (self.distill, self.distill_q_weight) == _distill_weights(model)
         )
 
     def run(self, gradient_steps: int) -> tuple[list[th.Tensor], list[th.Tensor]]:
