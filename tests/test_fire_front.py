@@ -4,6 +4,7 @@ representation, seeded reproduction, and the random rule left byte-identical."""
 
 import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -301,46 +302,91 @@ def test_burnt_ground_is_safe_and_the_observation_lists_burning_cells():
 def _digest(env: FireTeamEnv, seed: int, episodes: int = 2, steps: int = 300) -> tuple[str, list[int]]:
     """SHA-256 of the observations, rewards and final fire centres of seeded episodes under
     seeded random commands; and each episode's lit-fire count at its end."""
+    digest, fires, _ = _episodes(env, seed, episodes, steps)
+    return digest, fires
+
+
+def _episodes(env: FireTeamEnv, seed: int, episodes: int = 2, steps: int = 300):
+    """``_digest``'s SHA-256 and fire counts, and the trajectory: per step the drones'
+    positions (n, 3) and rewards, and each episode's length."""
     digest = hashlib.sha256()
     rng = np.random.default_rng(seed + 100)
-    fires = []
+    fires, positions, rewards, lengths = [], [], [], []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed) if episode == 0 else env.reset()
         digest.update(obs.tobytes())
-        for _ in range(steps):
-            obs, rewards, terminated, truncated, _ = env.step(rng.uniform(-0.6, 0.6, (env.num_drones, 3)))
+        for t in range(steps):  # noqa: B007 - t is the episode's length after the loop
+            obs, reward, terminated, truncated, _ = env.step(rng.uniform(-0.6, 0.6, (env.num_drones, 3)))
             digest.update(obs.tobytes())
-            digest.update(rewards.tobytes())
+            digest.update(reward.tobytes())
+            positions.append(env.physics.drone_positions().copy())
+            rewards.append(np.array(reward, dtype=np.float64))
             if terminated or truncated:
                 break
+        lengths.append(t + 1)
         centres = env.snapshot()["fire_centers"]
         fires.append(len(centres))
         digest.update(centres.tobytes())
-    return digest.hexdigest(), fires
+    trajectory = {"positions": np.array(positions), "rewards": np.array(rewards)}
+    trajectory["lengths"] = np.array(lengths)
+    return digest.hexdigest(), fires, trajectory
 
 
-RANDOM_RULE_DIGESTS = {
-    (0, ()): ("daa5d47ec96b53dd7f65abb18e637ce94cccc6c6ea9949d529d93a6ee1f6a557", [1, 1]),
-    (1, (("spread_probability", 0.05),)): (
-        "f316884cd073d971ebd5451cd6c7011edc7101e64464874c63410f04d86f1b99",
-        [12, 21],
-    ),
-    (2, (("spread_probability", 0.05), ("max_steps", 120))): (
-        "29bc1b90b538585f9025788d20e9f49daebeee1c85f32ff68163f39839b88547",
-        [18, 13],
-    ),
-}
-"""Scenario 2 (``spread="random"``, the F450) before the front existed: made at main's
-a125035 by this file's ``_digest`` (2 drones, seed s, commands from seed s + 100)."""
+RANDOM_RULE_KEYS = (
+    (0, ()),
+    (1, (("spread_probability", 0.05),)),
+    (2, (("spread_probability", 0.05), ("max_steps", 120))),
+)
+RANDOM_RULE_FILE = Path(__file__).parent / "data" / "random_rule.npz"
+"""Scenario 2 (``spread="random"``, the F450; 2 drones, seed s, commands from seed s + 100)
+under each key: the trajectories, fire counts and ``_digest`` SHA-256, and the CPU
+(``llvmlite`` host name) that recorded them.  Recorded at 17d50c4, whose digests equalled
+those of a125035 (before the front existed) on the CPU that recorded those; rewrite it with
+``python tests/test_fire_front.py`` on a checkout of the code to compare against."""
 
 
-@pytest.mark.parametrize("key", sorted(RANDOM_RULE_DIGESTS))
-def test_the_random_rule_is_byte_identical_to_before(key):
+def _random_rule_run(key):
     seed, overrides = key
     env = FireTeamEnv(2, num_drones=2, seed=seed, **dict(overrides))
     assert env.scenario.spread == "random" and env.task.front is None
-    assert _digest(env, seed) == RANDOM_RULE_DIGESTS[key]
-    env.close()
+    try:
+        return _episodes(env, seed)
+    finally:
+        env.close()
+
+
+def _host_cpu() -> str:
+    import llvmlite.binding
+
+    return llvmlite.binding.get_host_cpu_name()
+
+
+@pytest.mark.parametrize("index", range(len(RANDOM_RULE_KEYS)))
+def test_the_random_rule_is_byte_identical_to_before(index):
+    # Floating point differs between CPUs (numba and MuJoCo pick their vector instructions at
+    # run time), so the bytes are compared on the recording CPU; elsewhere the trajectory
+    # must match to a micrometre and the discrete events (lengths, fire counts) exactly.
+    recorded = np.load(RANDOM_RULE_FILE)
+    digest, fires, trajectory = _random_rule_run(RANDOM_RULE_KEYS[index])
+    assert fires == recorded[f"k{index}_fires"].tolist()
+    assert trajectory["lengths"].tolist() == recorded[f"k{index}_lengths"].tolist()
+    np.testing.assert_allclose(trajectory["positions"], recorded[f"k{index}_positions"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(trajectory["rewards"], recorded[f"k{index}_rewards"], rtol=0, atol=1e-6)
+    if _host_cpu() == str(recorded["cpu"]):
+        assert digest == str(recorded[f"k{index}_digest"])
+
+
+def _record_random_rule() -> None:
+    """Write ``RANDOM_RULE_FILE`` from this checkout's code on this CPU."""
+    arrays = {"cpu": np.array(_host_cpu())}
+    for index, key in enumerate(RANDOM_RULE_KEYS):
+        digest, fires, trajectory = _random_rule_run(key)
+        arrays[f"k{index}_digest"] = np.array(digest)
+        arrays[f"k{index}_fires"] = np.array(fires)
+        for name, values in trajectory.items():
+            arrays[f"k{index}_{name}"] = values
+    RANDOM_RULE_FILE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(RANDOM_RULE_FILE, **arrays)
 
 
 def test_seeded_front_episodes_reproduce_exactly():
@@ -364,15 +410,25 @@ def test_scenario_7_draws_its_wind_and_the_drones_feel_it():
         assert (ignition - (10.0, 5.0)) @ wind < 0  # upwind of the centre
         winds.append(tuple(wind))
     assert len(set(winds)) == 6
-    # A hovering F450 drifts downwind.
-    env = FireTeamEnv(7, num_drones=1, seed=0, wind_speed=5.0, wind_direction_deg=90.0, spawn_x=(6.0, 14.0))
-    env.reset(seed=0)
-    start = env.physics.drone_positions()[0].copy()
-    for _ in range(10):
-        env.step(np.zeros((1, 3)))
-    drift = env.physics.drone_positions()[0] - start
-    assert drift[1] > 0.2 and abs(drift[0]) < 0.1
-    env.close()
+    # The wind pushes: a hovering F450 that does not know it drifts downwind; the autopilot
+    # that knows it (the scenario's default) feeds its drag forward and holds its place.
+    for known, low, high in ((False, 0.2, 1.0), (True, -0.05, 0.05)):
+        env = FireTeamEnv(
+            7,
+            num_drones=1,
+            seed=0,
+            wind_speed=5.0,
+            wind_direction_deg=90.0,
+            spawn_x=(6.0, 14.0),
+            wind_known=known,
+        )
+        env.reset(seed=0)
+        start = env.physics.drone_positions()[0].copy()
+        for _ in range(10):
+            env.step(np.zeros((1, 3)))
+        drift = env.physics.drone_positions()[0] - start
+        assert low < drift[1] < high and abs(drift[0]) < 0.05
+        env.close()
 
 
 def test_front_fields_are_checked_overrides():
@@ -427,3 +483,12 @@ def test_the_front_growth_figure(tmp_path):
     path = write_front_growth(tmp_path / "front_growth.png", seed=0, steps=(0, 150, 300))
     picture = iio.imread(path)
     assert picture.shape[1] > picture.shape[0] and picture.std() > 10.0
+
+
+def test_wind_known_must_be_true_or_false():
+    with pytest.raises(ValueError, match="wind_known must be true or false"):
+        FireTeamEnv(7, wind_known="yes")
+
+
+if __name__ == "__main__":
+    _record_random_rule()

@@ -53,13 +53,40 @@ def adversarial_sequences(scenario: int) -> list:
 
 @pytest.mark.skipif(not cascade.NUMBA, reason="numba is not installed (the scalar path is too slow here)")
 @pytest.mark.parametrize("model", ["f450", "cf2"])
-@pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5, 6])
+@pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5, 6, 7])
 def test_no_command_sequence_reaches_a_face(scenario, model):
     env = stress_env(scenario, model, DRONES, seed=scenario)  # only the faces remain to hit
     try:
         _fly_adversarial(env, scenario)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("model", ["f450", "cf2"])
+def test_a_hovering_team_holds_its_place_in_the_known_wind_of_scenario_7(model):
+    # Scenario 7's steady 3-6 m/s wind is known to the autopilot (Scenario.wind_known): its
+    # drag is fed forward, so 16 drones commanded to hover stay put for a whole episode.
+    # As an unknown disturbance the same wind carries them through the fence.
+    hover = np.zeros((DRONES, 3))
+    for known in (True, False):
+        env = stress_env(7, model, DRONES, seed=3, wind_known=known)
+        try:
+            assert np.linalg.norm(env.task.wind) >= 3.0
+            start = env.physics.drone_positions().copy()
+            crash = None
+            for t in range(STEPS):  # noqa: B007 - t counts the steps flown
+                _, _, terminated, _, infos = env.step(hover)
+                crash = infos[0]["crash"]
+                if terminated:
+                    break
+            drift = np.linalg.norm(env.physics.drone_positions() - start, axis=1).max()
+        finally:
+            env.close()
+        if known:
+            assert crash is None and t + 1 == STEPS
+            assert drift < 0.1
+        else:
+            assert crash == "boundary" and t + 1 < STEPS
 
 
 def _fly_adversarial(env, scenario: int) -> None:

@@ -12,13 +12,14 @@ first contact.
 
 Run from the repository root (it imports the ``uavfire`` of the checkout it lives in):
 
-    python -m uavfire.geofence_stress                     # every family, scenarios 1-6, f450 + cf2
+    python -m uavfire.geofence_stress                     # every family, scenarios 1-7, f450 + cf2
     python -m uavfire.geofence_stress --families dash,random1 --scenarios 1 --models f450
     python -m uavfire.geofence_stress --repeats 8 --json out.json   # more random draws; every row
 
 Families (``k`` the period in control steps, 1, 2, 5 and 10; ±1 is a full stick; faces x-, x+,
 y-, y+, z- (floor), z+ (ceiling)):
 
+- ``hover``: no command at all (a steady wind, scenario 7, would carry an unguarded drone).
 - ``dash``: a full command at each of the 6 faces, held.
 - ``corner``: a full diagonal command into each of the 8 corners, held.
 - ``flip<k>``: full sticks on all three axes (signs drawn per drone), negated every k steps.
@@ -58,7 +59,9 @@ def sequences(family: str, seed: int, repeats: int) -> list[tuple[str, Sequence]
     """The (name, sequence) pairs of one family; drawn families use ``seed``."""
     rng = np.random.default_rng(seed)
     out: list[tuple[str, Sequence]] = []
-    if family == "dash":
+    if family == "hover":
+        out.append(("hover", lambda t: np.zeros(3)))
+    elif family == "dash":
         for face, (axis, sign) in FACES.items():
             action = np.zeros(3)
             action[axis] = sign
@@ -102,24 +105,27 @@ def sequences(family: str, seed: int, repeats: int) -> list[tuple[str, Sequence]
 
 
 FAMILIES = (
-    ["dash", "corner"]
+    ["hover", "dash", "corner"]
     + [f"{name}{k}" for name in ("flip", "faceflip", "facebias", "random") for k in PERIODS]
     + ["uniform"]
 )
 CORNERS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
 
 
-def stress_env(scenario: int, model: str, drones: int, seed: int) -> FireTeamEnv:
+def stress_env(scenario: int, model: str, drones: int, seed: int, **overrides) -> FireTeamEnv:
     """A reset env of ``drones`` drones of ``model`` with only the arena's faces to hit: no
-    random crash, no spread, every fire parked, no spawn jitter."""
+    random crash, no spread, every fire parked, no spawn jitter (``overrides``: more env
+    options)."""
     env = FireTeamEnv(
         scenario,
         num_drones=drones,
         seed=seed,
         dynamics=model,
         crash_probability=0.0,
+        spread="random",  # scenario 7's front would burn under the drones; its wind stays
         spread_probability=0.0,
         spawn_jitter=0.0,  # scenario 3 spawns 16 drones up to its walls; jitter would start some outside
+        **overrides,
     )
     env.reset()
     fires = env.task.fires
@@ -181,7 +187,7 @@ def fly_batch(scenario: int, model: str, batch: list[Sequence], seed: int, steps
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--families", default=",".join(FAMILIES))
-    parser.add_argument("--scenarios", default="1,2,3,4,5,6")
+    parser.add_argument("--scenarios", default="1,2,3,4,5,6,7")
     parser.add_argument("--models", default="f450,cf2")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=4, help="sequences per drawn family")
@@ -212,7 +218,7 @@ def main() -> None:
                         print(f"  boundary: {name}, {where}")
             print(f"[{model} scenario {scenario} done, {time.time() - started:.0f} s]", flush=True)
 
-    header = f"{'family':<12} {'model':<6} {'runs':>5} {'boundary':>8}  {'by scenario 1-6':<18}"
+    header = f"{'family':<12} {'model':<6} {'runs':>5} {'boundary':>8}  {'by scenario':<18}"
     print(f"\n{header} {'clearance':>9} {'tilt':>5}")
     for family in families:
         for model in models:

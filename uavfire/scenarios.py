@@ -20,6 +20,7 @@ from uavfire.validation import (
     LENGTH,
     PROBABILITY,
     Choice,
+    Flag,
     Integer,
     ListOf,
     Number,
@@ -104,6 +105,11 @@ class Scenario:
     wind_direction_deg: float | tuple[float, float] = 0.0
     """The direction the wind blows toward, in degrees (0 = +x, 90 = +y).  A pair (low, high)
     is drawn uniformly per episode (scenario 7: any direction)."""
+    wind_known: bool = True
+    """The drones' autopilot knows this steady wind and cancels its drag (a converged wind
+    estimate, as a flight stack's state estimator gives), so a drone commanded to hover holds
+    its place; False leaves it a disturbance the velocity loop, with no horizontal integral,
+    cannot reject: a hovering drone drifts downwind into the fence."""
     ignition_upwind: float = 0.5
     """The "upwind" layout's one fire lies upwind of the arena's centre, this fraction of the
     way to the arena's edge."""
@@ -163,6 +169,7 @@ class Scenario:
                 "spawn_altitude": Number(0.5, height - 0.5, low_open=True, high_open=True),
                 "spawn_jitter": Number(0.0, 5.0),
                 "spread": Choice(SPREADS),
+                "wind_known": Flag(),
                 "ignition_upwind": Number(0.0, 0.95),
                 "fuel_model": Choice(FUEL_MODELS),
                 "dead_fuel_moisture": Number(0.01, 0.6),

@@ -257,7 +257,8 @@ class FireMonitoringTask:
         angle = np.radians(direction)
         self.wind = speed * np.array([np.cos(angle), np.sin(angle)])
         if self.scenario.windy and hasattr(physics.dynamics, "set_wind"):
-            physics.dynamics.set_wind((float(self.wind[0]), float(self.wind[1]), 0.0))
+            wind = (float(self.wind[0]), float(self.wind[1]), 0.0)
+            physics.dynamics.set_wind(wind, known=self.scenario.wind_known)
         layout = self.scenario.initial_fires(self.num_drones, rng, direction)
         if self.front is None:
             self.fires.ignite_layout(layout)

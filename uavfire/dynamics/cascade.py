@@ -38,12 +38,14 @@ G_FENCE_GAIN, G_FENCE_LAG, G_BRAKING = 18, 19, 20
 # per axis, the floor band with the tilt (its tangent) allowed at its bottom, and the
 # collective's floor (share of the weight) for the roll-and-pitch-first mixer.
 G_GUARD_LAG, G_GUARD_ACCEL, G_FLOOR_BAND, G_FLOOR_TAN, G_MIN_COLLECTIVE = 23, 24, 27, 28, 29
-GAIN_COUNT = G_MIN_COLLECTIVE + 1
+# The steady wind the autopilot knows (with ``KNOWN_WIND``): its drag is fed forward.
+G_KNOWN_WIND = 30
+GAIN_COUNT = G_KNOWN_WIND + 3
 # Columns of ``state`` (float64, one row per drone): the controller's memory.
 S_INTEGRAL, S_ROTOR, S_GUST = 0, 1, 5
 STATE_COLUMNS = S_GUST + 3
 # Bits of ``flags``.
-LAG, WIND, GUST, GROUND, FENCE = 1, 2, 4, 8, 16
+LAG, WIND, GUST, GROUND, FENCE, KNOWN_WIND = 1, 2, 4, 8, 16, 32
 
 
 def control_step(
@@ -53,7 +55,7 @@ def control_step(
 
     ``qpos`` (K, nq), ``qvel`` (K, nv), ``ctrl`` (K, nu), ``xfrc`` (K, nbody, 6): the scenes'
     MuJoCo arrays, written in place (ctrl, xfrc).  ``setpoints`` (M, 3) m/s world frame;
-    ``index`` (M, 8), ``const`` (M, 71), ``gains`` (23,), ``state`` (M, 8, updated): layouts
+    ``index`` (M, 8), ``const`` (M, 71), ``gains`` (GAIN_COUNT,), ``state`` (M, 8, updated): layouts
     above.  ``noise`` (B, 3M) and ``noise_row``: this step's gust noise (with ``GUST``).
     ``fence`` (2, 3): low and high corners the drones' centres must stop inside (with ``FENCE``).
     """
@@ -74,6 +76,7 @@ def control_step(
     gust_on = (flags & GUST) != 0
     ground_on = (flags & GROUND) != 0
     fence_on = (flags & FENCE) != 0
+    known_on = (flags & KNOWN_WIND) != 0
     for i in range(index.shape[0]):
         k = index[i, I_SCENE]
         a = index[i, I_QPOS]
@@ -113,6 +116,11 @@ def control_step(
             xfrc[k, body, 0] = dx
             xfrc[k, body, 1] = dy
             xfrc[k, body, 2] = dz
+        if known_on:
+            # The known steady wind's drag joins the still-air drag the thrust cancels.
+            dx = dx + drag_c * gains[G_KNOWN_WIND]
+            dy = dy + drag_c * gains[G_KNOWN_WIND + 1]
+            dz = dz + drag_c * gains[G_KNOWN_WIND + 2]
 
         sx, sy, sz = setpoints[i, 0], setpoints[i, 1], setpoints[i, 2]
         bx = by = bz = 0.0

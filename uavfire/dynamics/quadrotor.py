@@ -279,6 +279,8 @@ class QuadrotorDynamics(DroneDynamics):
         self._rotor_state = self.hover_thrust().tolist()
         self._gust_on = params.gust_intensity > 0
         self._wind_on = any(w != 0 for w in params.wind) or self._gust_on
+        known = getattr(self, "_wind_is_known", False) and any(w != 0 for w in params.wind)
+        self._known_wind: tuple[float, float, float] | None = params.wind if known else None
         self._gust_decay = math.exp(-dt / params.gust_time_constant)
         self._gust_drive = params.gust_intensity * math.sqrt(1.0 - self._gust_decay**2)
         self._gust_rng = np.random.default_rng(GUST_SEED)
@@ -351,6 +353,7 @@ class QuadrotorDynamics(DroneDynamics):
         values[cascade.G_DT] = self._timestep
         values[cascade.G_LAG_ALPHA] = self._lag_alpha
         values[cascade.G_WIND : cascade.G_WIND + 3] = params.wind
+        values[cascade.G_KNOWN_WIND : cascade.G_KNOWN_WIND + 3] = self._known_wind or 0.0
         values[cascade.G_GUST_DECAY] = self._gust_decay
         values[cascade.G_GUST_DRIVE] = self._gust_drive
         values[cascade.G_ROTOR_RADIUS] = self._rotor_radius if self._ground_on else 0.0
@@ -370,6 +373,7 @@ class QuadrotorDynamics(DroneDynamics):
             (self._wind_on, cascade.WIND),
             (self._gust_on, cascade.GUST),
             (self._ground_on, cascade.GROUND),
+            (self._known_wind is not None, cascade.KNOWN_WIND),
         ):
             flags |= bit if on else 0
         self._kernel_flags = flags
@@ -442,15 +446,22 @@ class QuadrotorDynamics(DroneDynamics):
             gust[1] = a * gust[1] + b * noise[3 * i + 1]
             gust[2] = a * gust[2] + b * noise[3 * i + 2]
 
-    def set_wind(self, wind: tuple[float, float, float]) -> None:
+    def set_wind(self, wind: tuple[float, float, float], known: bool = False) -> None:
         """Replace the steady wind (m/s, world frame; checked as the ``wind`` parameter) from
-        the next physics step on: a scenario's wind, drawn per episode (``uavfire.task``)."""
+        the next physics step on: a scenario's wind, drawn per episode (``uavfire.task``).
+        ``known``: the autopilot knows it and feeds its drag forward (``Scenario.wind_known``),
+        so a hovering drone holds its place; otherwise it is a disturbance, as the ``wind``
+        parameter is."""
         self.params = dataclasses.replace(self.params, wind=tuple(wind))
+        self._wind_is_known = bool(known)
+        self._known_wind = self.params.wind if known and any(w != 0 for w in self.params.wind) else None
         if self._bound:
             self._wind_on = any(w != 0 for w in self.params.wind) or self._gust_on
             self._kernel_gains[cascade.G_WIND : cascade.G_WIND + 3] = self.params.wind
-            flags = self._kernel_flags & ~cascade.WIND
-            self._kernel_flags = flags | (cascade.WIND if self._wind_on else 0)
+            self._kernel_gains[cascade.G_KNOWN_WIND : cascade.G_KNOWN_WIND + 3] = self._known_wind or 0.0
+            flags = self._kernel_flags & ~(cascade.WIND | cascade.KNOWN_WIND)
+            flags |= cascade.WIND if self._wind_on else 0
+            self._kernel_flags = flags | (cascade.KNOWN_WIND if self._known_wind is not None else 0)
 
     def wind_at(self, index: int) -> tuple[float, float, float]:
         """Air velocity (m/s, world) at drone ``index`` now: the steady wind plus its gust."""
@@ -613,6 +624,7 @@ class QuadrotorDynamics(DroneDynamics):
             min_collective = self.MIN_COLLECTIVE
         if self._gust_on:
             self._advance_gusts()
+        known = self._known_wind
         for i in range(self._count):
             qw, qx, qy, qz = qpos[self._qpos_adr[i] + 3 : self._qpos_adr[i] + 7].tolist()
             vx, vy, vz, wx, wy, wz = qvel[self._qvel_adr[i] : self._qvel_adr[i] + 6].tolist()
@@ -630,14 +642,16 @@ class QuadrotorDynamics(DroneDynamics):
             r22 = 1 - 2 * (qx * qx + qy * qy)
 
             # Linear drag on the body (external force at the COM, world frame).  The controller
-            # feeds forward the still-air part −c·v; the wind's c·w is a disturbance it
-            # does not know.
+            # feeds forward the still-air part −c·v, and c·w of a known wind (set_wind); an
+            # unknown wind's c·w is a disturbance.
             dx, dy, dz = -drag_c * vx, -drag_c * vy, -drag_c * vz
             if self._wind_on:
                 ux, uy, uz = self.wind_at(i)
                 xfrc[self._body_list[i], 0:3] = (dx + drag_c * ux, dy + drag_c * uy, dz + drag_c * uz)
             else:
                 xfrc[self._body_list[i], 0:3] = (dx, dy, dz)
+            if known is not None:
+                dx, dy, dz = dx + drag_c * known[0], dy + drag_c * known[1], dz + drag_c * known[2]
 
             # Velocity loop → desired acceleration, tilt-limited; thrust vector f.
             sx, sy, sz = setpoints[i]
