@@ -304,3 +304,20 @@ def test_ape2_noise_is_seeded_from_seed_unless_given():
     np.testing.assert_array_equal(derived, np.random.default_rng(6).random(4))
     explicit = make_model(env, seed=5, ape2_seed=11).ape2_rng.random(4)
     np.testing.assert_array_equal(explicit, np.random.default_rng(11).random(4))
+
+
+def test_the_train_eval_switch_keeps_only_the_flag_where_no_layer_depends_on_it():
+    # SB3 switches the mode every collected step and the update switches it back: with only
+    # Linear/ReLU/Tanh layers the walk over the modules is skipped, the policy's flag kept.
+    policy = make_model(make_vec(num_sims=1)).policy
+    policy.set_training_mode(False)
+    assert policy.training is False and policy.actor.training and policy.critic.training
+    policy.set_training_mode(True)
+    assert policy.training is True
+    # a layer that does depend on it (dropout) makes it the full walk again
+    policy.actor.mu.append(th.nn.Dropout(0.5))
+    policy._mode_free = None
+    policy.set_training_mode(False)
+    assert not policy.actor.training and not policy.actor.mu[-1].training and not policy.critic.training
+    policy.set_training_mode(True)
+    assert policy.actor.mu[-1].training

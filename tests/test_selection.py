@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -122,6 +123,7 @@ def test_select_reruns_only_what_changed(run: Path, monkeypatch, capsys):
         (["select", "{tmp}"], "is not a run folder with kept models"),
         (["select", "{run}", "--episodes", "0"], "validation episodes must be an integer of at least 1"),
         (["select", "{run}", "--every", "-3"], "validation every must be an integer of at least 1"),
+        (["select", "{run}", "--workers", "0"], "--workers must be in 1..64, got 0"),
     ],
 )
 def test_bad_select_input_is_one_line(run: Path, tmp_path: Path, capsys, argv, message):
@@ -245,3 +247,19 @@ def test_a_model_file_that_does_not_say_counts_as_trained(tmp_path: Path):
     assert gradient_updates(tmp_path / "plain.zip") is None
     assert selection.trained_models(models) == (models[1:], ["ep-00001.zip"], True)
     assert selection.trained_models(models[:1]) == (models[:1], [], False)  # none trained: all are candidates
+
+
+def test_model_choice_in_workers_gives_the_numbers_of_one_process(run: Path, tmp_path: Path):
+    config = load_yaml(run / "config.yaml", complete=True)
+    chosen = {}
+    for workers in (1, 2):
+        folder = tmp_path / f"w{workers}"
+        shutil.copytree(run, folder)
+        (folder / "validation.csv").unlink()
+        chosen[workers] = selection.select_best(
+            folder, config, episodes=2, seed=77, workers=workers, progress=False
+        )
+        chosen[workers]["csv"] = (folder / "validation.csv").read_text()
+    assert chosen[1]["csv"] == chosen[2]["csv"]
+    assert chosen[1]["csv"].count("\n") == 4  # a header and three models, each measured twice
+    assert chosen[1]["model"] == chosen[2]["model"]

@@ -20,6 +20,10 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
   ``learner_updates_per_s_ape2`` of uavfire's learner (``build_model``: APE2TD3 with the lean
   update), same nets, batch, hyperparameters, weights and replay buffer;
   ``ape2_time_over_td3``: time per update, ours over stock (``lean_speedup`` is its inverse);
+- ``learn_time_over_parts``: a team step of APE2-TD3's ``learn()`` over its two parts, one step
+  of the training vec env (``learn_vec_env_step_us``, random actions) plus the gradient steps
+  the default schedule takes per team step (at ``learner_updates_per_s_ape2``); 1 would be a
+  loop with no overhead of its own.
 - ``learn_steps_per_s_td3`` / ``learn_steps_per_s_ape2``: team steps/s of ``learn()`` with one
   gradient step per team step (env, action selection — Gaussian noise, or APE2's candidates —
   and the update); ``ape2_learn_time_over_td3`` their time ratio;
@@ -94,6 +98,7 @@ REQUIRED_KEYS = (
     "learn_steps_per_s_td3",
     "learn_steps_per_s_ape2",
     "ape2_learn_time_over_td3",
+    "learn_time_over_parts",
     "render_fps",
     "eval_workers_speedup",
     "front_step_over_scenario2",
@@ -401,13 +406,25 @@ def measure_learner(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
                 model.learn(sizes.learn_steps * env.num_envs, reset_num_timesteps=False)
                 team_steps = (model.num_timesteps - before) / env.num_envs
                 learn[name].append(team_steps / (time.perf_counter() - started))
+        # The env step of learn(): the training vec env (all drones of one team step) alone.
+        rng = np.random.default_rng(0)
+        env.reset()
+
+        def vec_steps(count: int) -> None:
+            for _ in range(count):
+                env.step(rng.uniform(-1.0, 1.0, (env.num_envs, 3)).astype(np.float32))
+
+        vec_step_s = median_seconds_per_call(vec_steps, sizes.learn_steps * sizes.repeats, sizes.repeats)
         env.close()
         ours_env.close()
     finally:
         th.set_num_threads(previous_threads)
     td3, ape2 = statistics.median(updates["td3"]), statistics.median(updates["ape2"])
     learn_td3, learn_ape2 = statistics.median(learn["td3"]), statistics.median(learn["ape2"])
+    parts_s = vec_step_s + c.gradient_steps / c.train_freq / ape2
     return {
+        "learn_time_over_parts": (1.0 / learn_ape2) / parts_s,
+        "learn_vec_env_step_us": vec_step_s * 1e6,
         "learner_updates_per_s_td3": td3,
         "learner_updates_per_s_ape2": ape2,
         "ape2_time_over_td3": td3 / ape2,

@@ -259,6 +259,9 @@ SERIAL_BASELINES = frozenset({"random"})
 """Baselines whose draws run on across episodes (one generator seeded once): they run in
 one process, so that their numbers do not depend on the worker count."""
 
+MAX_WORKERS = 64
+"""The most worker processes ``--workers`` may ask for."""
+
 
 def evaluate_in_workers(
     scenario: int,
@@ -334,13 +337,17 @@ _WORKER: dict[str, Any] = {}
 """A worker process's env and team policy (:func:`_start_worker`)."""
 
 
-def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) -> None:
+def single_thread() -> None:
+    """A worker process's start: one torch thread.  torch's default (a thread a core) in every
+    worker oversubscribes the cores, and its spinning threads made 2 workers 3 × slower than
+    one process."""
     import torch as th
 
-    # one thread a worker: torch's default (a thread a core) in every worker oversubscribes
-    # the cores, and its spinning threads made 2 workers 3 × slower than one process
     th.set_num_threads(1)
 
+
+def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) -> None:
+    single_thread()
     policy, overrides = build()
     env, team = _env_and_team(scenario, policy, overrides, num_drones, seed)
     _WORKER.update(env=env, team=team, seed=seed)

@@ -235,6 +235,20 @@ def score_candidates(
     return np.where(valid, scores, -np.inf)
 
 
+def _mode_free_modules() -> tuple[type, ...]:
+    from stable_baselines3.common.policies import ContinuousCritic
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from stable_baselines3.td3.policies import Actor
+
+    layers = (th.nn.Linear, th.nn.ReLU, th.nn.Tanh, th.nn.Sequential, th.nn.ModuleList, th.nn.Flatten)
+    return (*layers, th.nn.Identity, FlattenExtractor, Actor, ContinuousCritic)
+
+
+MODE_FREE = _mode_free_modules()
+"""Module types whose forward pass is the same in training and evaluation mode (no dropout,
+no batch statistics): those of SB3's TD3 MLP policy (exact types; a subclass may differ)."""
+
+
 class APE2Policy(TD3Policy):
     """TD3's policy with an evaluation-time APE2 selection.
 
@@ -252,6 +266,18 @@ class APE2Policy(TD3Policy):
         self.eval_rng = np.random.default_rng(0)
         self.family_counts = np.zeros(len(FAMILIES), dtype=np.int64)
         """Executed actions per candidate family since the last reset (``selection="ape2"``)."""
+
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3's train/eval switch.  SB3 calls it every collected step and the update sets it
+        back, a walk over every module each time; where no module behaves differently in the
+        two modes (only layers of :data:`MODE_FREE`), only the policy's flag is kept."""
+        mode_free = getattr(self, "_mode_free", None)
+        if mode_free is None:
+            mode_free = self._mode_free = all(type(m) in MODE_FREE for m in self.modules() if m is not self)
+        if mode_free:
+            self.training = mode
+        else:
+            super().set_training_mode(mode)
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
         actions = self.actor(observation)

@@ -32,6 +32,7 @@ from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untr
 from uavfire.errors import UserError
 from uavfire.evaluation import (
     EPISODES_PER_WORKER,
+    MAX_WORKERS,
     baseline_source,
     checkpoint_policy,
     default_workers,
@@ -44,8 +45,6 @@ from uavfire.evaluation import (
     write_json,
 )
 from uavfire.validation import check_seed
-
-MAX_WORKERS = 64
 
 __all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
 

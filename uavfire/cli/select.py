@@ -28,13 +28,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="compare the models of every this many episodes, and the last (default: the run's, 100)",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes the models are measured in, with the same numbers (default: the cores, "
+        "at most one per 20 validation episodes)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    from uavfire.evaluation import MAX_WORKERS
     from uavfire.training.checkpoints import RunLock
     from uavfire.training.config import TrainConfig, load_yaml
     from uavfire.training.selection import select_best
 
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise UserError(f"--workers must be in 1..{MAX_WORKERS}, got {args.workers}")
     folder = Path(args.run)
     if not (folder / "config.yaml").is_file() or not (folder / "models").is_dir():
         raise UserError(f"{str(folder)!r} is not a run folder with kept models (config.yaml and models/)")
@@ -45,7 +55,15 @@ def run(args: argparse.Namespace) -> int:
     lock = RunLock(folder)
     lock.acquire()
     try:
-        best = select_best(folder, config, episodes=args.episodes, seed=args.seed, every=every, log=print)
+        best = select_best(
+            folder,
+            config,
+            episodes=args.episodes,
+            seed=args.seed,
+            every=every,
+            log=print,
+            workers=args.workers,
+        )
     finally:
         lock.release()
     chosen = folder / "models" / "best.zip"

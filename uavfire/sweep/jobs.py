@@ -182,15 +182,15 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
     if progress is None:
         if folder.exists():  # an attempt killed before its first checkpoint: start afresh
             shutil.rmtree(folder)
-        Trainer(config, folder, resume=False).train()
+        Trainer(config, folder, resume=False, validation_workers=1).train()
     elif progress[0] < config.episodes:
-        Trainer(config, folder, resume=True).train()
+        Trainer(config, folder, resume=True, validation_workers=1).train()
     episodes, wall = trained_episodes(folder)
     model, selected = latest_checkpoint(folder) / "model.zip", episodes
     if config.validation_every > 0:
         # the trainer chose at its end; a retry after a kill during the choice finishes it
         # (models already measured are not run again)
-        best = select_best(folder, config, progress=False)
+        best = select_best(folder, config, progress=False, workers=1)  # a trial holds one core
         model, selected = folder / "models" / BEST_MODEL, int(best["episode"])
 
     started = time.perf_counter()

@@ -34,13 +34,14 @@ Files (each written atomically, so a run killed mid-way loses nothing already me
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import io
 import json
 import os
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -194,15 +195,18 @@ def select_best(
     every: int | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Evaluate the run's kept models (those not yet measured with these settings), write
     ``validation.csv``, ``models/best.zip`` and ``models/best.json``; return the best row.
     ``config`` is the run's ``TrainConfig``; ``episodes``, ``seed`` and ``every`` default to
-    its ``validation_*`` fields."""
+    its ``validation_*`` fields.  ``workers``: processes the models are measured in, each
+    model's evaluations whole in one (the same numbers as one process); None: the cores, at
+    most one per ``EPISODES_PER_WORKER`` validation episodes (``uavfire.evaluation``)."""
     from tqdm import tqdm
 
     from uavfire.errors import UserError
-    from uavfire.evaluation import checkpoint_policy, evaluate
+    from uavfire.evaluation import default_workers
 
     run_dir = Path(run_dir)
     episodes = config.validation_episodes if episodes is None else episodes
@@ -234,28 +238,19 @@ def select_best(
     quiet = {} if progress else {"disable": True}
     bar = tqdm(total=len(models), initial=len(rows), unit="model", file=sys.stderr, **quiet)
     bar.set_description("validating")
+    selections = (None, "actor") if alone else (None,)
+    if workers is None:
+        workers = default_workers(len(todo) * len(selections) * episodes)
+    task = functools.partial(
+        _validate,
+        scenario=config.scenario,
+        num_drones=config.num_drones,
+        max_steps=config.max_steps,
+        episodes=episodes,
+        seed=seed,
+    )
     try:
-        for episode, path, digest in todo:
-            summaries = []
-            for selection in (None, "actor") if alone else (None,):
-                factory, overrides = checkpoint_policy(
-                    path,
-                    config.scenario,
-                    num_drones=config.num_drones,
-                    max_steps=config.max_steps,
-                    selection=selection,
-                )
-                summary, _ = evaluate(
-                    config.scenario,
-                    factory,
-                    episodes=episodes,
-                    seed=seed,
-                    num_drones=config.num_drones,
-                    overrides=overrides,
-                    progress=False,
-                    label=path.name,
-                )
-                summaries.append(summary)
+        for (episode, path, digest), summaries in _measured(todo, selections, task, workers):
             rows.append(validation_row(summaries[0], episode, path, digest, *summaries[1:]))
             _write_rows(run_dir, rows)  # after each model: a kill loses at most the one under way
             bar.update(1)
@@ -274,6 +269,73 @@ def select_best(
             f"over {episodes} episodes from seed {seed}, {len(rows)} models compared{left_out}{never})"
         )
     return best
+
+
+def _validate(
+    path: Path,
+    selection: str | None,
+    *,
+    scenario: int,
+    num_drones: int,
+    max_steps: int,
+    episodes: int,
+    seed: int,
+) -> dict[str, Any]:
+    """The evaluation summary of one kept model under ``selection`` (None: its default)."""
+    from uavfire.evaluation import checkpoint_policy, evaluate
+
+    factory, overrides = checkpoint_policy(
+        path, scenario, num_drones=num_drones, max_steps=max_steps, selection=selection
+    )
+    summary, _ = evaluate(
+        scenario,
+        factory,
+        episodes=episodes,
+        seed=seed,
+        num_drones=num_drones,
+        overrides=overrides,
+        progress=False,
+        label=Path(path).name,
+    )
+    return summary
+
+
+def _measured(todo: list, selections: tuple, task: Callable, workers: int) -> Iterator[tuple[Any, list]]:
+    """(model entry, its summaries in ``selections`` order) for each entry ``(episode, path,
+    digest)`` of ``todo``: in this process, in order; or over ``workers`` spawned processes
+    (one thread each), as each model's evaluations finish."""
+    if workers <= 1 or len(todo) * len(selections) <= 1:
+        for entry in todo:
+            yield entry, [task(entry[1], selection) for selection in selections]
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    from uavfire.evaluation import single_thread
+
+    context = multiprocessing.get_context("spawn")  # torch's thread pools do not survive a fork
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=single_thread) as pool:
+        futures = {
+            pool.submit(task, entry[1], selection): (number, index)
+            for number, entry in enumerate(todo)
+            for index, selection in enumerate(selections)
+        }
+        results: dict[int, dict[int, Any]] = {}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                number, index = futures[future]
+                try:
+                    results.setdefault(number, {})[index] = future.result()
+                except BrokenProcessPool:
+                    raise ChildProcessError(
+                        "a model-choice worker process died (out of memory, or killed); "
+                        "rerun uavfire select with --workers 1"
+                    ) from None
+                if len(results[number]) == len(selections):
+                    yield todo[number], [results[number][i] for i in range(len(selections))]
 
 
 def _publish(

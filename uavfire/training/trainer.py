@@ -77,8 +77,18 @@ class _TqdmHandler(logging.Handler):
 class Trainer:
     """One training run in one folder."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, *, resume: bool = False) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        run_dir: Path,
+        *,
+        resume: bool = False,
+        validation_workers: int | None = None,
+    ) -> None:
+        """``validation_workers``: processes of the model choice at the end (``select_best``'s
+        ``workers``; None: the cores)."""
         self.config = config
+        self.validation_workers = validation_workers
         self.run_dir = Path(run_dir)
         self.resume = resume
         self.checkpoint_dir = self.run_dir / "checkpoints"
@@ -421,7 +431,9 @@ class Trainer:
             from uavfire.training.selection import select_best
 
             try:
-                self.best = select_best(self.run_dir, self.config, log=log.info)
+                self.best = select_best(
+                    self.run_dir, self.config, log=log.info, workers=self.validation_workers
+                )
             except Exception as error:  # the trained run is kept; the choice can be redone
                 log.warning(
                     "choosing the best model failed (%s: %s); the run is kept: "
