@@ -681,3 +681,25 @@ def test_paired_seed_values_leave_out_a_trial_missing_either_metric(tmp_path: Pa
         (6, "no_proximity"): {"distance_to_fire_mean": [], "cells_viewed_mean": []},
     }
     assert read_seed_values(tmp_path, metrics)[(6, "baseline")]["cells_viewed_mean"] == [80.0, 90.0, 70.0]
+
+
+def test_a_folder_recorded_before_a_field_existed_holds_that_fields_legacy_value(tmp_path: Path):
+    # An older sweep's record lacks the fields added since; its trials ran with their legacy
+    # values (ADDED_LATER), so today's recipe (actor_distill 1) may not resume into it.
+    from uavfire.errors import UserError
+    from uavfire.sweep.runner import _check_settings
+    from uavfire.training.config import ADDED_LATER
+
+    spec = make_spec({"scenarios": "6", "seeds": 1})
+    settings = spec.settings()
+    for name in ("actor_distill", "actor_q_weight", "actor_episode_share"):
+        del settings["train"]["6"][name]
+    (tmp_path / "sweep.json").write_text(json.dumps(settings))
+    with pytest.raises(UserError, match=r"scenario 6 training: actor_distill, actor_episode_share"):
+        _check_settings(spec, tmp_path)
+    # a missing field whose legacy value is today's is no change
+    settings = spec.settings()
+    assert settings["train"]["6"]["validation_seed"] == ADDED_LATER["validation_seed"]
+    del settings["train"]["6"]["validation_seed"]
+    (tmp_path / "sweep.json").write_text(json.dumps(settings))
+    _check_settings(spec, tmp_path)

@@ -38,6 +38,7 @@ from uavfire.sweep.jobs import (
 )
 from uavfire.sweep.spec import SweepSpec
 from uavfire.training.checkpoints import RunLock
+from uavfire.training.config import with_legacy_fields
 
 OBJECT_STORE_BYTES = 200 * 1024**2
 """A local Ray's object store: the trials pass only small payloads and metrics."""
@@ -176,7 +177,9 @@ def _check_settings(spec: SweepSpec, out: Path) -> None:
         recorded = theirs.get("train", {})
         for scenario, config in ours["train"].items():
             before = recorded.get(scenario, {})
-            # fields a newer uavfire added are not in the record: only recorded values must match
+            if before:
+                # a field added after the record was made took its legacy value in those trials
+                before = with_legacy_fields(before)
             fields = sorted(k for k in before if k in config and before[k] != config[k])
             if fields:
                 changed.append(f"scenario {scenario} training: {', '.join(fields)}")
