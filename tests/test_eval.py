@@ -190,7 +190,7 @@ def test_unknown_scenario(capsys):
 
 def test_cli_untrained_flies_the_network_a_run_starts_from(tmp_path, capsys):
     from uavfire.evaluation import untrained_policy
-    from uavfire.training.config import TrainConfig
+    from uavfire.models.config import TrainConfig
 
     out = tmp_path / "s6.json"
     argv = ["eval", "--scenario", "6", "--policy", "untrained", "--episodes", "2", "--seed", "4"]

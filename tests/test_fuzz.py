@@ -32,10 +32,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from uavfire.cli import main
+from uavfire.models.config import TrainConfig, field_names
 from uavfire.reward import COMPONENTS, reward_fields
 from uavfire.scenarios import scenario_fields
 from uavfire.task import task_fields
-from uavfire.training.config import TrainConfig, field_names
 
 FUZZ = settings(
     max_examples=int(os.environ.get("UAVFIRE_FUZZ_EXAMPLES", "60")),

@@ -114,7 +114,7 @@ def test_a_checkpoint_that_is_not_a_regular_file_is_refused(command, kind, tmp_p
 
 @pytest.mark.parametrize("kind", sorted(IRREGULAR))
 def test_a_model_path_that_is_not_a_regular_file_is_refused_by_the_api(kind, tmp_path: Path):
-    from uavfire.training.model_files import load_team_policy
+    from uavfire.models.files import load_team_policy
 
     path = _make_hostile(kind, tmp_path / "model.zip")
     with deadline(), pytest.raises(ValueError, match=IRREGULAR[kind]):
@@ -418,7 +418,7 @@ def test_a_wrong_action_shape_names_the_agent_and_the_shape():
 
 
 def test_a_model_without_an_observation_spec_is_held_to_its_configs(run_dir: Path, tmp_path: Path):
-    from uavfire.training.model_files import METADATA, load_team_policy
+    from uavfire.models.files import METADATA, load_team_policy
 
     model = tmp_path / "model.zip"
     with zipfile.ZipFile(latest_checkpoint(run_dir) / "model.zip") as source:

@@ -1,6 +1,8 @@
 """The package itself: all importable code lives in ``uavfire`` (no top-level ``train`` or
-``eval`` that a user's ``train.py`` could shadow), a wheel ships the MJCF assets, and no
-two ``uavfire`` modules import each other at module level."""
+``eval`` that a user's ``train.py`` could shadow), a wheel ships the MJCF assets, no two
+``uavfire`` modules import each other at module level, and imports run one way down the
+layers of :data:`LAYERS` (imports inside functions included), no two subpackages needing
+each other."""
 
 from __future__ import annotations
 
@@ -119,8 +121,8 @@ def test_wheel_ships_the_assets_and_only_uavfire(tmp_path: Path):
 
 
 # ------------------------------------------------------------------------ import cycles
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(REPO_ROOT).with_suffix("").parts)
+def module_name(path: Path, root: Path = REPO_ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -148,17 +150,26 @@ def module_level_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
     return found
 
 
-def import_graph() -> dict[str, set[str]]:
-    """Module → the ``uavfire`` modules its module-level imports name.  ``from A import x``
-    points at ``A.x`` when that is a module, else at ``A``; importing ``A.B`` also runs the
-    package ``A``'s ``__init__``, but that edge is left out (a package that imports its own
-    submodules is no cycle)."""
-    files = {module_name(path): path for path in PACKAGE_DIR.rglob("*.py")}
+def all_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
+    """Every import statement of the module, at any depth: inside functions and under
+    ``if TYPE_CHECKING:`` too."""
+    return [node for node in ast.walk(tree) if isinstance(node, ast.Import | ast.ImportFrom)]
+
+
+def import_graph(package_dir: Path = PACKAGE_DIR, *, everywhere: bool = False) -> dict[str, set[str]]:
+    """Module → the ``uavfire`` modules its module-level imports name (``everywhere``: its
+    imports at any depth, :func:`all_imports`).  ``from A import x`` points at ``A.x`` when
+    that is a module, else at ``A``; importing ``A.B`` also runs the package ``A``'s
+    ``__init__``, but that edge is left out (a package that imports its own submodules is no
+    cycle)."""
+    root = package_dir.parent
+    files = {module_name(path, root): path for path in package_dir.rglob("*.py")}
     graph: dict[str, set[str]] = {}
     for name, path in files.items():
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         targets: set[str] = set()
-        for node in module_level_imports(ast.parse(path.read_text(), filename=str(path))):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in all_imports(tree) if everywhere else module_level_imports(tree):
             if isinstance(node, ast.Import):
                 targets.update(alias.name for alias in node.names)
                 continue
@@ -198,15 +209,162 @@ def test_import_graph_sees_the_package():
     graph = import_graph()
     expected = {"uavfire", "uavfire.cli", "uavfire.cli.train", "uavfire.training.trainer", "uavfire.viz"}
     assert expected <= set(graph)
-    assert "uavfire.viz.glbackend" in graph["uavfire"]
-    assert "uavfire.training.config" in graph["uavfire.cli.train"]
+    assert "uavfire.glbackend" in graph["uavfire"]
+    assert "uavfire.models.config" in graph["uavfire.cli.train"]
     assert "uavfire.observation" in graph["uavfire.env"]  # from uavfire import observation
+    assert "uavfire.rendering" not in graph["uavfire.env"]  # imported inside functions only
+    assert "uavfire.rendering" in import_graph(everywhere=True)["uavfire.env"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
 
 
 def test_no_import_cycle_among_uavfire_modules():
     cycle = find_cycle(import_graph())
     assert cycle is None, "module-level import cycle: " + " -> ".join(cycle)
+
+
+# ------------------------------------------------------------------------ one-way layers
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (
+        "core",
+        (
+            "uavfire",
+            "uavfire.errors",
+            "uavfire.fileio",
+            "uavfire.validation",
+            "uavfire.outputs",
+            "uavfire.scenarios",
+            "uavfire.observation",
+            "uavfire.dynamics",
+            "uavfire.scene",
+            "uavfire.fire",
+            "uavfire.front",
+            "uavfire.reward",
+            "uavfire.task",
+            "uavfire.env",
+            "uavfire.glbackend",
+            "uavfire.rendering",
+            "uavfire.baselines",
+            "uavfire.returns",
+            "uavfire.geofence_stress",
+        ),
+    ),
+    ("agents", ("uavfire.agents",)),
+    ("models", ("uavfire.models",)),
+    ("evaluation", ("uavfire.evaluation",)),
+    ("training", ("uavfire.training",)),
+    ("experiments", ("uavfire.sweep", "uavfire.benchmark")),
+    ("reports", ("uavfire.viz",)),
+    ("cli", ("uavfire.cli",)),
+)
+"""The package's layers, lowest first; each unit (a subpackage, or a module of ``uavfire``
+itself) belongs to one.  A module may import from its own layer and the layers below, never
+from one above, counting every import at any depth (inside functions too):
+
+- core: the simulation (scenarios, observation, dynamics, scene, fire, front, reward, task,
+  env), one frame of it drawn (``rendering``, ``glbackend``) and the fixed policies (``baselines``);
+- agents: APE2-TD3, its lean update, team policies, the SB3 vector env;
+- models: the ``TrainConfig`` recipe and the model files (below both training and evaluation);
+- evaluation: ``uavfire eval``'s loop and summaries;
+- training: the trainer, checkpoints, metrics, the choice of a run's best model;
+- experiments: sweeps (their tables and figures inside ``uavfire.sweep``) and ``uavfire bench``;
+- reports: a run's figures, videos, the scenario overview (``uavfire.viz``);
+- cli: the commands, which also hold the steps that follow a training (the model choice,
+  figures, video: ``uavfire.cli.train.finish_run``) and hand them to the trainer and the sweep.
+"""
+
+
+def unit_of(module: str) -> str:
+    """The subpackage of a module (``uavfire.sweep.runner`` → ``uavfire.sweep``), or the
+    module itself for one of ``uavfire``'s own (``uavfire.env``)."""
+    return ".".join(module.split(".")[:2])
+
+
+def layer_of(module: str) -> int:
+    """The index in :data:`LAYERS` of the module's layer; ``KeyError`` for a unit in none."""
+    unit = unit_of(module)
+    for index, (_, units) in enumerate(LAYERS):
+        if unit in units:
+            return index
+    raise KeyError(f"{module}: {unit} is in no layer of LAYERS")
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of ``graph`` from a module into a layer above its own, in words."""
+    found = []
+    for source, targets in sorted(graph.items()):
+        for target in sorted(targets):
+            if layer_of(target) > layer_of(source):
+                low, high = LAYERS[layer_of(source)][0], LAYERS[layer_of(target)][0]
+                found.append(f"{source} ({low}) imports {target} ({high})")
+    return found
+
+
+def mutual_units(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """The pairs of units (subpackages, or modules of ``uavfire``) that import each other."""
+    edges = {(unit_of(s), unit_of(t)) for s, targets in graph.items() for t in targets}
+    return sorted((a, b) for a, b in edges if a < b and (b, a) in edges)
+
+
+def test_every_module_has_a_layer():
+    for module in import_graph():
+        layer_of(module)
+
+
+def test_imports_run_one_way_down_the_layers():
+    found = upward_imports(import_graph(everywhere=True))
+    assert not found, "imports into a higher layer:\n" + "\n".join(found)
+
+
+def test_no_two_subpackages_import_each_other():
+    pairs = mutual_units(import_graph(everywhere=True))
+    assert not pairs, f"units that import each other: {pairs}"
+
+
+def write_package(root: Path, modules: dict[str, str]) -> Path:
+    """A package ``root/uavfire`` of ``modules`` (dotted name below ``uavfire`` → source)."""
+    for name, source in {"": "", **modules}.items():
+        parts = name.split(".") if name else []
+        folder = root.joinpath("uavfire", *parts[:-1])
+        folder.mkdir(parents=True, exist_ok=True)
+        for depth in range(len(parts)):  # every folder a package
+            init = root.joinpath("uavfire", *parts[:depth], "__init__.py")
+            if not init.exists():
+                init.write_text("")
+        (folder / (f"{parts[-1]}.py" if parts else "__init__.py")).write_text(source)
+    return root / "uavfire"
+
+
+def test_the_layer_check_counts_imports_inside_functions_and_fails_on_a_violation(tmp_path: Path):
+    package = write_package(
+        tmp_path,
+        {
+            "env": "def overlay():\n    from uavfire.viz.render import Overlay\n    return Overlay\n",
+            "viz.render": "Overlay = object\n",
+            "evaluation": "from uavfire.training.model_files import load\n",
+            "training.model_files": "load = None\n",
+            "training.selection": "def best():\n    from uavfire.evaluation import evaluate\n",
+            "sweep.runner": "def run():\n    from uavfire.viz import render\n",
+            "viz.sweep_figures": "from uavfire.sweep import runner\n",
+        },
+    )
+    assert "uavfire.viz.render" not in import_graph(package)["uavfire.env"]  # module level only
+    graph = import_graph(package, everywhere=True)
+    assert graph["uavfire.env"] == {"uavfire.viz.render"}
+    assert upward_imports(graph) == [
+        "uavfire.env (core) imports uavfire.viz.render (reports)",
+        "uavfire.evaluation (evaluation) imports uavfire.training.model_files (training)",
+        "uavfire.sweep.runner (experiments) imports uavfire.viz.render (reports)",
+    ]
+    assert mutual_units(graph) == [
+        ("uavfire.evaluation", "uavfire.training"),
+        ("uavfire.sweep", "uavfire.viz"),
+    ]
+    # Two units of one layer may not need each other either.
+    same_layer = {"uavfire.sweep.jobs": {"uavfire.benchmark"}, "uavfire.benchmark": {"uavfire.sweep.spec"}}
+    assert upward_imports(same_layer) == []
+    assert mutual_units(same_layer) == [("uavfire.benchmark", "uavfire.sweep")]
+    with pytest.raises(KeyError, match="uavfire.newthing is in no layer"):
+        layer_of("uavfire.newthing.module")
 
 
 # ------------------------------------------------------------------------ pinned versions

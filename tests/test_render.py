@@ -11,9 +11,10 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
+from uavfire import glbackend, rendering
 from uavfire.cli import main
-from uavfire.viz import glbackend, render, video
-from uavfire.viz.glbackend import BACKENDS, default_backend, library_missing
+from uavfire.glbackend import BACKENDS, default_backend, library_missing
+from uavfire.viz import video
 
 SMALL = {"width": 160, "height": 120}
 
@@ -73,13 +74,13 @@ def test_env_render_hooks_keep_trails_and_frames_change(make_env):
 def test_fires_glow_orange_red_and_parked_fires_stay_invisible(make_env):
     env = make_env(6, seed=0)  # one fire of radius 2.5 at the centre
     env.reset(seed=0)
-    renderer = render.SceneRenderer(env.physics, **SMALL)
+    renderer = rendering.SceneRenderer(env.physics, **SMALL)
     try:
         frame = renderer.render("top", env.overlay())
         red, green, blue = frame[60, 80].astype(int)  # the fire's top, in the middle of the top view
         assert red > 200 and red > green + 60 and green > blue, (red, green, blue)
         scene = renderer._renderer.scene
-        geom_type = int(render.mujoco.mjtObj.mjOBJ_GEOM)
+        geom_type = int(rendering.mujoco.mjtObj.mjOBJ_GEOM)
         shown = [
             scene.geoms[i]
             for i in range(scene.ngeom)
@@ -95,7 +96,7 @@ def test_fires_glow_orange_red_and_parked_fires_stay_invisible(make_env):
 def test_overlay_names_scenario_step_and_progress(make_env):
     env = make_env(5, seed=0)
     env.reset(seed=0)
-    renderer = render.SceneRenderer(env.physics, **SMALL)
+    renderer = rendering.SceneRenderer(env.physics, **SMALL)
     try:
         overlay = env.overlay()
         lines = overlay.lines
@@ -103,7 +104,7 @@ def test_overlay_names_scenario_step_and_progress(make_env):
         assert "step 0/300" in lines[1]
         assert "fires seen" in lines[2] and "/20" in lines[2] and "tiles viewed" in lines[2]
         assert overlay.fire_centres.shape == (20, 2)
-        plain = renderer.render("overview", render.Overlay(fire_centres=overlay.fire_centres))
+        plain = renderer.render("overview", rendering.Overlay(fire_centres=overlay.fire_centres))
         written = renderer.render("overview", overlay)
         assert np.abs(written.astype(float) - plain.astype(float))[:30, :80].mean() > 5.0
     finally:
@@ -174,7 +175,7 @@ def test_no_backend_names_the_missing_packages(monkeypatch):
     monkeypatch.setattr(glbackend, "library_missing", lambda backend: f"lib{backend} not found")
     osmesa_missing = "its library does not load: libOSMesa.so.8"
     monkeypatch.setattr(glbackend, "probe_backend", lambda backend: osmesa_missing)
-    with pytest.raises(render.GLBackendError) as caught:
+    with pytest.raises(rendering.GLBackendError) as caught:
         glbackend.ensure_gl_backend()
     message = str(caught.value)
     assert "libegl1" in message and "libegl-mesa0" in message and "libosmesa6" in message
@@ -187,7 +188,7 @@ def test_a_working_fallback_is_named(monkeypatch):
     monkeypatch.setattr(glbackend, "_try_current_backend", lambda: "RuntimeError: no EGL device")
     monkeypatch.setattr(glbackend, "library_missing", lambda backend: None)
     monkeypatch.setattr(glbackend, "probe_backend", lambda backend: None)
-    with pytest.raises(render.GLBackendError, match="MUJOCO_GL=osmesa"):
+    with pytest.raises(rendering.GLBackendError, match="MUJOCO_GL=osmesa"):
         glbackend.ensure_gl_backend()
 
 
@@ -227,7 +228,7 @@ def test_checkpoint_renders(tmp_path):
 
     model = sb3.TD3("MlpPolicy", Rows(), policy_kwargs={"net_arch": [8]}, buffer_size=10, device="cpu")
     model.save(tmp_path / "model")
-    from uavfire.training.model_files import load_team_policy
+    from uavfire.models.files import load_team_policy
 
     with pytest.raises(ValueError, match="--trust-pickle"):  # a bare SB3 zip would be unpickled
         load_team_policy(tmp_path / "model", scenario=1)

@@ -413,6 +413,6 @@ def test_eval_checks_its_output_files_before_the_episodes(tmp_path: Path, capsys
 
 
 def test_every_train_config_field_has_a_rule():
-    from uavfire.training.config import RULES, field_names
+    from uavfire.models.config import RULES, field_names
 
     assert set(RULES) | {"scenario", "env_overrides"} == set(field_names())

@@ -12,8 +12,8 @@ import yaml
 
 from tests.test_train import TINY as TRAIN_TINY
 from uavfire.cli import main
+from uavfire.models.config import TrainConfig, load_yaml, save_yaml
 from uavfire.training import selection
-from uavfire.training.config import TrainConfig, load_yaml, save_yaml
 
 TINY = {**TRAIN_TINY, "validation_every": 2, "validation_episodes": 2}
 
@@ -176,7 +176,7 @@ def _train(tmp: Path, name: str, learning_starts: int) -> Path:
 
 
 def test_models_saved_before_the_first_gradient_step_are_not_candidates(tmp_path: Path):
-    from uavfire.training.model_files import gradient_updates
+    from uavfire.models.files import gradient_updates
 
     run = _train(tmp_path, "late", learning_starts=60)  # 24 rows an episode: no update by episode 2
     updates = {p.name: gradient_updates(p) for p in sorted((run / "models").glob("ep-*.zip"))}
@@ -189,7 +189,7 @@ def test_models_saved_before_the_first_gradient_step_are_not_candidates(tmp_path
 
 
 def test_a_run_that_never_trained_chooses_among_all_and_says_so(tmp_path: Path):
-    from uavfire.training.model_files import gradient_updates
+    from uavfire.models.files import gradient_updates
 
     run = _train(tmp_path, "never", learning_starts=10_000)
     assert {gradient_updates(p) for p in (run / "models").glob("ep-*.zip")} == {0}
@@ -227,7 +227,7 @@ def test_the_untrained_baseline_is_the_network_a_run_starts_from(tmp_path: Path)
 def test_a_model_file_that_does_not_say_counts_as_trained(tmp_path: Path):
     import zipfile
 
-    from uavfire.training.model_files import gradient_updates
+    from uavfire.models.files import gradient_updates
 
     models = []
     for n, data in (

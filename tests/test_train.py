@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from uavfire.cli import main
+from uavfire.models.config import TrainConfig, from_mapping, load_yaml
 from uavfire.training.checkpoints import latest_checkpoint
-from uavfire.training.config import TrainConfig, from_mapping, load_yaml
 from uavfire.training.metrics import METRIC_COLUMNS
 
 TINY = {
@@ -91,7 +91,7 @@ def test_tiny_run_writes_every_artefact(tiny_run: Path):
 
 
 def test_every_checkpoint_keeps_its_policy(tiny_run: Path):
-    from uavfire.training.model_files import load_team_policy
+    from uavfire.models.files import load_team_policy
 
     kept = sorted(p.name for p in (tiny_run / "models").iterdir())
     assert {"ep-00002.zip", "ep-00004.zip", "ep-00005.zip"} <= set(kept)
@@ -198,7 +198,7 @@ def test_config_curriculum_and_validation(tmp_path: Path):
 
 def test_checkpoint_loads_as_a_team_policy(tiny_run: Path):
     from uavfire.env import FireTeamEnv
-    from uavfire.training.model_files import load_team_policy
+    from uavfire.models.files import load_team_policy
 
     model_zip = latest_checkpoint(tiny_run) / "model.zip"
     # The run observed the env's velocity (the default); its config says so.
@@ -221,7 +221,7 @@ def test_a_model_carries_its_observation_spec_and_refuses_another(tiny_run: Path
     import shutil
 
     from uavfire.env import FireTeamEnv
-    from uavfire.training.model_files import load_team_policy, read_observation_spec
+    from uavfire.models.files import load_team_policy, read_observation_spec
 
     alone = tmp_path / "elsewhere" / "model.zip"
     alone.parent.mkdir()

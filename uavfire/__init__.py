@@ -1,6 +1,6 @@
 """uavfire: MuJoCo quadrotor teams monitoring wildfires, and the RL stack that trains them."""
 
-from uavfire.viz.glbackend import select_backend  # imports no mujoco (nor does uavfire.viz)
+from uavfire.glbackend import select_backend  # imports no mujoco
 
 # Off-screen rendering defaults to EGL (hardware on a GPU, Mesa in software on a CPU), or
 # OSMesa where only its library loads; set before MuJoCo or dm_control pick a GL backend.

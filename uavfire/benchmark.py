@@ -24,7 +24,7 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
   gradient step per team step (env, action selection — Gaussian noise, or APE2's candidates —
   and the update); ``ape2_learn_time_over_td3`` their time ratio;
 - ``render_fps``: 640 × 480 frames of ``uavfire.viz.SceneRenderer`` (off-screen, the GL backend
-  that ``uavfire.viz.glbackend`` picks: EGL where it loads);
+  that ``uavfire.glbackend`` picks: EGL where it loads);
 - ``front_step_over_scenario2``: an env step of scenario 7 with its fire front at full size
   (every cell more than 2 m from a drone burning and known to the team: ``front_full_step_us``)
   or growing through the arena (those cells lighting one after another, so the lit set changes
@@ -342,8 +342,8 @@ def measure_learner(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from uavfire.training.config import TrainConfig
-    from uavfire.training.model_files import build_model, make_vec_env
+    from uavfire.models.config import TrainConfig
+    from uavfire.models.files import build_model, make_vec_env
 
     previous_threads = th.get_num_threads()
     th.set_num_threads(threads)
@@ -509,7 +509,7 @@ def measure_front(sizes: BenchSizes) -> dict[str, float]:
 
 def measure_render(scenario: int, sizes: BenchSizes) -> dict[str, float]:
     """Frames/s of the off-screen renderer at 640 × 480 (the env steps between frames)."""
-    from uavfire.viz.render import SceneRenderer
+    from uavfire.rendering import SceneRenderer
 
     env = _env(scenario, num_drones=2)
     env.reset(seed=0)

@@ -291,9 +291,9 @@ class FireTeamEnv:
         self.set_curriculum_level(state["curriculum_level"])
 
     def overlay(self):
-        """What a frame shows beyond the scene (``uavfire.viz.render.Overlay``): scenario,
+        """What a frame shows beyond the scene (``uavfire.rendering.Overlay``): scenario,
         step, the team's fires seen and tiles viewed, the crash cause; the lit fires."""
-        from uavfire.viz.render import Overlay
+        from uavfire.rendering import Overlay
 
         task = self.task
         lit = int(task.fires.lit.sum())
@@ -315,7 +315,7 @@ class FireTeamEnv:
         return Overlay(tuple(lines), scorched, float(task.fires.radius))
 
     def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
-        from uavfire.viz.render import SceneRenderer
+        from uavfire.rendering import SceneRenderer
 
         if self._renderer is None or self._renderer.size != (width, height):
             if self._renderer is not None:

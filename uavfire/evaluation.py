@@ -2,8 +2,8 @@
 summarised (rates, crash causes, mean and sd of each statistic) and written as JSON / CSV.
 ``uavfire eval`` (``uavfire.cli.eval``) is its command line.
 
-Every episode runs at the last curriculum level (5); episode ``k`` is reset with seed
-``S + k`` (``seed=S``), and the random baseline draws from a generator seeded with
+Every episode runs at the last curriculum level (5, ``LAST_CURRICULUM_LEVEL``); episode ``k``
+is reset with seed ``S + k`` (``seed=S``), and the random baseline draws from a generator seeded with
 ``S``, so the same arguments give the same numbers.
 
 An episode succeeds when it reaches the step limit without a crash and the team saw a
@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from uavfire.fileio import atomic_write_text
+from uavfire.observation import LAST_CURRICULUM_LEVEL
 
 CRASH_CAUSES = ("fire", "boundary", "random", "none")
 ROW_FIELDS = (
@@ -60,7 +61,6 @@ TEAM_STATISTICS = ("nearest_distance_to_fire", "watched_fraction")
 """The statistics of :func:`team_metrics`: summaries written before them lack them."""
 FRONT_STATISTICS = ("front_seen_share", "front_distance", "spots", "spots_found", "spot_find_steps")
 """Summarised where the rows have them: a fire front's (``uavfire.front.FrontWatch``)."""
-LAST_CURRICULUM_LEVEL = 5
 WATCH_TOLERANCE = 0.5
 """m beyond d* within which the nearest drone still counts as watching the fire."""
 COVERAGE_EVERY = 50
@@ -102,10 +102,10 @@ def checkpoint_policy(
     selection: str | None = None,
 ) -> tuple[Callable, dict[str, Any]]:
     """What ``uavfire eval --checkpoint PATH`` evaluates: a policy factory for :func:`evaluate`
-    (the model's deterministic team policy, ``uavfire.training.model_files.load_team_policy``
+    (the model's deterministic team policy, ``uavfire.models.files.load_team_policy``
     with its ``selection``, at the last curriculum level) and the env overrides of the env it
     was trained in (its ``env_overrides``; ``max_steps`` when given)."""
-    from uavfire.training.model_files import load_team_policy, trained_env_overrides
+    from uavfire.models.files import load_team_policy, trained_env_overrides
 
     overrides = trained_env_overrides(path)
     if max_steps is not None:
@@ -144,7 +144,7 @@ def untrained_policy(
     the controller, the geofence) flying with a critic that has learned nothing.  Returns
     the policy factory and the env overrides of the env it trains in."""
     from uavfire.agents.policy import team_policy
-    from uavfire.training.model_files import build_model, config_env_overrides, make_vec_env
+    from uavfire.models.files import build_model, config_env_overrides, make_vec_env
 
     model = build_model(config, make_vec_env(config.replace(num_envs=1)), buffer_size=1)
     overrides = config_env_overrides(config)
@@ -181,7 +181,7 @@ def evaluate(
     ``policy`` is a baseline name (``uavfire.baselines.BASELINES``) or a factory
     ``(env, seed) -> team policy`` (observations (N, D) → actions (N, 3)), called once
     with the env and ``seed``.  A policy with a ``reset()`` method is reset at each episode start.
-    ``overrides`` go to ``FireTeamEnv`` on top of ``curriculum_level=5``.  ``label``
+    ``overrides`` go to ``FireTeamEnv`` on top of the last curriculum level.  ``label``
     names the policy in the summary (default: the baseline name)."""
     from uavfire.scenarios import get_scenario
 

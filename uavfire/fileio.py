@@ -36,6 +36,19 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
+def save_figure(figure: Any, path: Path) -> Path:
+    """Lay out a matplotlib ``figure``, write it to ``path`` at 120 dpi through a temporary
+    file beside it (a reader never sees half a picture) and close it; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.stem}.tmp.png")
+    figure.savefig(temporary, dpi=120)
+    plt.close(figure)
+    temporary.replace(path)
+    return path
+
+
 # ---------------------------------------------------------------- reading input files
 # Every file a command reads (a model zip, a checkpoint's parts, a config YAML, a sweep
 # spec, the CSV and JSON files the figures and the sweep read back) is opened here: it must

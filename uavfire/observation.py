@@ -47,6 +47,9 @@ FIRE_SLOT_SIZE = 4
 FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
 CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
+"""The curriculum's levels, easiest first; the safety margin narrows with each."""
+LAST_CURRICULUM_LEVEL = CURRICULUM_LEVELS[-1]
+"""The hardest level: what evaluations, the model choice and a delivered policy fly at."""
 _FIELD_RULES = {"tuple": ListOf(ANY, max_length=16), "bool": Flag(), "int": Integer(), "float": ANY}
 """How :meth:`ObservationSpec.from_dict` checks a stored field, by its annotated type."""
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from uavfire.baselines import make_baseline
 from uavfire.env import FireTeamEnv
+from uavfire.observation import CURRICULUM_LEVELS
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -111,7 +112,7 @@ def dash_policies(env: FireTeamEnv, sweeps: tuple[int, ...] = (0, 3, 6, 12)) -> 
 
 def survival_margin(
     scenario: int,
-    levels: tuple[int, ...] = (1, 2, 3, 4, 5),
+    levels: tuple[int, ...] = CURRICULUM_LEVELS,
     *,
     seed: int = 0,
     gamma: float = 0.98,

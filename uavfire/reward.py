@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavfire.dynamics.base import velocity_setpoints
-from uavfire.observation import DecodedObservation, ObservationSpec, decode
+from uavfire.observation import LAST_CURRICULUM_LEVEL, DecodedObservation, ObservationSpec, decode
 from uavfire.validation import NON_NEGATIVE, POSITIVE, PROBABILITY, Flag, Integer, Number, check_fields
 
 COMPONENTS = (
@@ -179,7 +179,7 @@ class RewardConfig:
 
     def safety_margin(self, level: int) -> float:
         """Paper: base_margin + max(0, 5 − c)·0.1, c the curriculum level 1…5."""
-        return self.base_margin + max(0, 5 - level) * self.curriculum_step
+        return self.base_margin + max(0, LAST_CURRICULUM_LEVEL - level) * self.curriculum_step
 
 
 def reward_fields() -> tuple[str, ...]:

@@ -3,7 +3,7 @@
 Handles what a bare ``model.predict`` does not: the model's observation spec (saved in its
 file, ``uavfire.observation.ObservationSpec``) must match the env's — a model trained with
 the env's ``observe_velocity`` needs that override in ``env_overrides``
-(``uavfire.training.model_files.load_team_policy`` reads it from the model's config) — and
+(``uavfire.models.files.load_team_policy`` reads it from the model's config) — and
 an APE2-trained model acts by deterministic APE2 selection (actor action, its shrunk copies
 and the heuristics, scored by the scenario's reward predictor and the critics) when the
 scenario is known.
@@ -15,6 +15,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from uavfire.observation import LAST_CURRICULUM_LEVEL
 
 Policy = Callable[[np.ndarray], np.ndarray]
 SELECTIONS = ("actor", "ape2", "ape2-paper")
@@ -33,7 +35,7 @@ def team_policy(
     """The deterministic team policy of an ``APE2TD3`` (or SB3 ``TD3``) model.
 
     ``env_overrides`` are those of the env the policy will act in (the predictor follows
-    its curriculum level, 5 unless given).  ``selection`` (:data:`SELECTIONS`): ``"actor"``
+    its curriculum level, the last unless given).  ``selection`` (:data:`SELECTIONS`): ``"actor"``
     the actor's action alone; ``"ape2"`` APE2's choice among all the model's candidates
     (``scenario`` needed, for the reward predictor); ``"ape2-paper"`` APE2 with the paper's
     candidates only (the actor's action and its scaled copies: no heuristic or search
@@ -59,7 +61,7 @@ def team_policy(
             raise ValueError(f"selection {selection!r} needs a model trained with APE2; use 'actor'")
         if scenario is None:
             raise ValueError(f"selection {selection!r} needs the scenario (its reward predictor)")
-    overrides = {"curriculum_level": 5, **(env_overrides or {})}
+    overrides = {"curriculum_level": LAST_CURRICULUM_LEVEL, **(env_overrides or {})}
     probe = FireTeamEnv(scenario or 1, num_drones=num_drones, **overrides)
     policy = model.policy
     if hasattr(policy, "selection"):

@@ -81,7 +81,7 @@ def untrained_config(args: argparse.Namespace) -> Any:
     """The ``TrainConfig`` whose initialised network ``--policy untrained`` flies: ``--recipe``
     (or the defaults) for ``--scenario`` and ``--num-drones``.  A recipe of another scenario
     is a ``UserError``."""
-    from uavfire.training.config import from_mapping, load_yaml
+    from uavfire.models.config import from_mapping, load_yaml
 
     team = {"scenario": args.scenario, "num_drones": args.num_drones}
     if args.recipe is None:

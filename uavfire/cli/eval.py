@@ -140,8 +140,8 @@ def check_checkpoint_scenario(path: str | Path, scenario: int) -> None:
     """Refuse a model trained on another scenario (its ``uavfire.json``, else its run's
     ``config.yaml``); nothing to check without either, and an unreadable file is left to
     the loader to report."""
-    from uavfire.training.config import load_yaml
-    from uavfire.training.model_files import read_config, run_config_of
+    from uavfire.models.config import load_yaml
+    from uavfire.models.files import read_config, run_config_of
 
     try:
         config = read_config(Path(path))

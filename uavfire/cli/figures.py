@@ -1,7 +1,7 @@
 """``uavfire figures``: ``run DIR`` redraws a training run's figures
 (``uavfire.viz.figures``); ``sweep DIR`` rebuilds a sweep's tables from its evaluation
 files (``results.csv``, ``summary.csv``, ``results.md``: a folder an older uavfire wrote
-gets this one's columns) and redraws its figures (``uavfire.viz.sweep_figures``);
+gets this one's columns) and redraws its figures (``uavfire.sweep.figures``);
 ``scenarios`` (when ``uavfire.viz.scenario_figures`` exists) draws the scenario overview."""
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ def _run_figures(args: argparse.Namespace) -> int:
 
 
 def _sweep_figures(args: argparse.Namespace) -> int:
+    from uavfire.sweep.figures import make_sweep_figures
     from uavfire.sweep.results import write_tables
-    from uavfire.viz.sweep_figures import make_sweep_figures
 
     if not args.sweep_dir.is_dir():
         raise FileNotFoundError(f"sweep folder not found: {args.sweep_dir}")

@@ -57,14 +57,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavfire.errors import UserError
-    from uavfire.viz.render import GLBackendError
+    from uavfire.rendering import GLBackendError
     from uavfire.viz.video import make_policy
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
     check_arguments(args)
     overrides: dict = {}
     if args.checkpoint is not None:
-        from uavfire.training.model_files import load_team_policy, trained_env_overrides
+        from uavfire.models.files import load_team_policy, trained_env_overrides
 
         overrides = trained_env_overrides(args.checkpoint)
         policy = load_team_policy(

@@ -31,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from uavfire.models.config import TrainConfig, load_yaml
     from uavfire.training.checkpoints import RunLock
-    from uavfire.training.config import TrainConfig, load_yaml
     from uavfire.training.selection import select_best
 
     folder = Path(args.run)

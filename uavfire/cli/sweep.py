@@ -13,6 +13,7 @@ skips finished trials and resumes interrupted ones (``uavfire.sweep.runner``).
 from __future__ import annotations
 
 import argparse
+import functools
 import signal
 from pathlib import Path
 from typing import Any
@@ -105,9 +106,12 @@ def run(args: argparse.Namespace) -> int:
         from ray import tune  # noqa: F401
     except ImportError:
         raise UserError("uavfire sweep needs Ray Tune: pip install -e '.[ray]' (or make setup)") from None
+    from uavfire.cli.train import finish_run
+    from uavfire.sweep.jobs import run_payload
     from uavfire.sweep.runner import run_sweep
 
-    report = run_sweep(spec, args.out, address=args.address, num_cpus=args.num_cpus)
+    runner = functools.partial(run_payload, after_training=finish_run)
+    report = run_sweep(spec, args.out, address=args.address, num_cpus=args.num_cpus, runner=runner)
     for path in report.written:
         print(path)
     if report.unfinished:  # Ray Tune stops its trials on Ctrl-C and returns: say so as a signal would

@@ -2,22 +2,26 @@
 
 Precedence: defaults < ``--config FILE.yaml`` (``train/scenarioN.yaml`` hold the
 defaults of each scenario) < explicit flags.  The run folder's layout is described in
-``uavfire.training.trainer``.
+``uavfire.training.trainer``; what follows the training (the choice of the best model, the
+figures, the video) is :func:`finish_run`, which ``uavfire sweep`` runs after each trial's
+training too.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from uavfire.errors import UserError
+from uavfire.models.config import DEVICES, TrainConfig, from_mapping, load_yaml
+from uavfire.observation import LAST_CURRICULUM_LEVEL
 from uavfire.outputs import check_fresh_folder, check_output_dir, out_folder_argument
 from uavfire.training.checkpoints import RunLock, latest_checkpoint
-from uavfire.training.config import DEVICES, TrainConfig, from_mapping, load_yaml
-from uavfire.training.trainer import Trainer
+from uavfire.training.trainer import Trainer, log
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -124,7 +128,7 @@ def _refuse_if_running(run_dir: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config, run_dir, resume = resolve(args)
-    Trainer(config, run_dir, resume=resume).train()
+    Trainer(config, run_dir, resume=resume).train(then=functools.partial(finish_run, config, run_dir))
     best = run_dir / "models" / "best.zip"
     if config.validation_every == 0 or not best.is_file():
         best = latest_checkpoint(run_dir) / "model.zip"
@@ -137,3 +141,80 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def finish_run(config: TrainConfig, run_dir: Path, model: Any) -> None:
+    """What follows the training of the run of ``config`` in ``run_dir`` (``Trainer.train``'s
+    ``then``, in the run's lock and log): the choice of its best kept model (with
+    ``validation_every`` > 0, ``uavfire.training.selection``), its figures
+    (``uavfire.viz.figures``) and, with ``video``, ``videos/final.mp4`` of the chosen model
+    (else of ``model``, the trained one).  A failure of any of them is logged and the run kept."""
+    from uavfire.viz.figures import make_figures
+
+    best = None
+    if config.validation_every > 0:
+        from uavfire.training.selection import select_best
+
+        try:
+            best = select_best(run_dir, config, log=log.info)
+        except Exception as error:  # the trained run is kept; the choice can be redone
+            log.warning(
+                "choosing the best model failed (%s: %s); the run is kept: uavfire select %s chooses again",
+                type(error).__name__,
+                error,
+                run_dir,
+            )
+    try:
+        paths = make_figures(run_dir)
+        log.info("figures: %s", ", ".join(str(p) for p in paths))
+    except Exception as error:  # a figure failure must not lose the run
+        log.warning("figures failed: %s: %s", type(error).__name__, error)
+    if config.video:
+        _video(config, run_dir, model, best is not None)
+
+
+def _video(config: TrainConfig, run_dir: Path, model: Any, chosen: bool) -> None:
+    """``videos/final.mp4``: ``models/best.zip`` when ``chosen``, else ``model``, flying one
+    episode at the last curriculum level."""
+    c = config
+    try:
+        from uavfire.viz.video import record_episodes
+    except ImportError as error:
+        log.warning("no video: uavfire.viz.video.record_episodes is unavailable (%s)", error)
+        return
+    overrides = {**c.env_kwargs(), "curriculum_level": LAST_CURRICULUM_LEVEL}
+    try:
+        if chosen:
+            from uavfire.models.files import load_team_policy
+
+            policy = load_team_policy(
+                run_dir / "models" / "best.zip", c.scenario, num_drones=c.num_drones, env_overrides=overrides
+            )
+        else:
+            policy = final_policy(model, c)
+        path = record_episodes(
+            c.scenario,
+            policy,
+            run_dir / "videos" / "final.mp4",
+            episodes=1,
+            steps=c.max_steps,
+            seed=c.seed,
+            env_overrides=overrides,
+            num_drones=c.num_drones,
+        )
+        log.info("video: %s", path)
+    except Exception as error:  # a rendering failure must not lose the run
+        log.warning("video failed (the run is kept): %s: %s", type(error).__name__, error)
+
+
+def final_policy(model: Any, config: TrainConfig) -> Any:
+    """The trained team policy, obs (N, D) float32 → actions (N, 3): deterministic APE2
+    selection when the run used APE2, the actor alone otherwise (``uavfire.agents.policy``)."""
+    from uavfire.agents.policy import team_policy
+
+    return team_policy(
+        model,
+        config.scenario if config.ape2 else None,
+        num_drones=config.num_drones,
+        env_overrides={**config.env_kwargs(), "curriculum_level": LAST_CURRICULUM_LEVEL},
+    )

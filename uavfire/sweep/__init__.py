@@ -6,6 +6,7 @@ Ray Tune trial (``uavfire sweep``, ``uavfire.cli.sweep``), then summarised over 
 - ``runner``: the Ray Tune driver (skip, resume, retry, lock, progress).
 - ``results``: ``results.csv``, ``summary.csv`` and ``results.md``, the table the findings show.
 - ``stats``: IQM, stratified bootstrap intervals, probability of improvement (scipy).
+- ``figures``: Figure 6, the success, distance and trade-off plots of ``DIR/figures/``.
 
 A sweep folder ``DIR``::
 
@@ -15,7 +16,7 @@ A sweep folder ``DIR``::
     baselines/sN/NAME.json       the heuristic baselines, evaluated once per scenario
     failures.json                trials that failed in the last invocation, with their errors
     results.csv, summary.csv, results.md
-    figures/                     ``uavfire.viz.sweep_figures``
+    figures/                     ``uavfire.sweep.figures``
     ray/                         Ray Tune's own experiment folders
 
 This package imports Ray only when a sweep runs (``ray`` extra).

@@ -12,9 +12,10 @@ the package and the sweep folder (a shared file system), not the driver's files.
 
 from __future__ import annotations
 
+import functools
 import shutil
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -144,12 +145,14 @@ def finished_trial_seconds(out: Path) -> list[float]:
 
 
 # ---------------------------------------------------------------- running (in a worker)
-def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
-    """Run one job; returns its metrics (numbers) for Ray Tune."""
+def run_payload(payload: Mapping[str, Any], after_training: Callable | None = None) -> dict[str, Any]:
+    """Run one job; returns its metrics (numbers) for Ray Tune.  ``after_training(config,
+    run_dir, model)`` runs after a trial's training, in its run folder's lock and log (``uavfire
+    sweep``'s is ``uavfire train``'s: the model choice, the run's figures, its video)."""
     if payload["kind"] == "baselines":
         return _run_baselines(payload)
     if payload["kind"] == "train":
-        return _run_train(payload)
+        return _run_train(payload, after_training)
     raise ValueError(f"unknown job kind {payload['kind']!r}")
 
 
@@ -164,9 +167,9 @@ def trained_episodes(folder: Path) -> tuple[int, float] | None:
     return int(state["episode"]), float(state["elapsed_s"])
 
 
-def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
+def _run_train(payload: Mapping[str, Any], after_training: Callable | None = None) -> dict[str, Any]:
+    from uavfire.models.config import from_mapping
     from uavfire.training.checkpoints import latest_checkpoint
-    from uavfire.training.config import from_mapping
     from uavfire.training.selection import BEST_MODEL, select_best
     from uavfire.training.trainer import Trainer
 
@@ -178,17 +181,18 @@ def _run_train(payload: Mapping[str, Any]) -> dict[str, Any]:
         return flatten(done)
     config = from_mapping(dict(payload["train"]))
     folder = Path(payload["run_dir"])
+    then = None if after_training is None else functools.partial(after_training, config, folder)
     progress = trained_episodes(folder)
     if progress is None:
         if folder.exists():  # an attempt killed before its first checkpoint: start afresh
             shutil.rmtree(folder)
-        Trainer(config, folder, resume=False).train()
+        Trainer(config, folder, resume=False).train(then=then)
     elif progress[0] < config.episodes:
-        Trainer(config, folder, resume=True).train()
+        Trainer(config, folder, resume=True).train(then=then)
     episodes, wall = trained_episodes(folder)
     model, selected = latest_checkpoint(folder) / "model.zip", episodes
     if config.validation_every > 0:
-        # the trainer chose at its end; a retry after a kill during the choice finishes it
+        # ``after_training`` chose; a retry after a kill during the choice finishes it
         # (models already measured are not run again)
         best = select_best(folder, config, progress=False)
         model, selected = folder / "models" / BEST_MODEL, int(best["episode"])
@@ -243,7 +247,7 @@ def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str
 
 
 def _run_baselines(payload: Mapping[str, Any]) -> dict[str, Any]:
-    from uavfire.training.config import from_mapping
+    from uavfire.models.config import from_mapping
 
     scenario = int(payload["scenario"])
     settings = {"scenario": scenario, "episodes": payload["eval_episodes"], "seed": payload["eval_seed"]}

@@ -101,7 +101,9 @@ def run_sweep(
     ``address``: an existing Ray cluster (``auto``, ``ray://host:port``); None starts a local
     Ray on ``num_cpus`` cores (default: all) unless this process is connected already.
     ``runner(payload) -> metrics`` runs one job in a worker (default
-    :func:`uavfire.sweep.jobs.run_payload`; a test passes one that fails on purpose).
+    :func:`uavfire.sweep.jobs.run_payload`, with nothing after a trial's training but the
+    model choice; ``uavfire sweep`` gives it ``uavfire train``'s post-run steps, a test one
+    that fails on purpose).
     ``progress``: the progress lines, on ``stream`` (default stderr)."""
     stream = (stream or sys.stderr) if progress else None
     out = Path(out).resolve()
@@ -139,7 +141,7 @@ def run_sweep(
 
         report.written = write_tables(out)
         if figures:
-            from uavfire.viz.sweep_figures import make_sweep_figures
+            from uavfire.sweep.figures import make_sweep_figures
 
             report.written += make_sweep_figures(out)
     except BaseException:

@@ -199,7 +199,7 @@ class SweepSpec:
 
     def trial_config(self, scenario: int, config: str, seed: int):
         """The ``TrainConfig`` of one trial: the scenario's file (if any) < ``train`` < the grid."""
-        from uavfire.training.config import TrainConfig, from_mapping, load_yaml
+        from uavfire.models.config import TrainConfig, from_mapping, load_yaml
 
         path = self.train_config_path(scenario)
         base = load_yaml(path) if path is not None else TrainConfig()

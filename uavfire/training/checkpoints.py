@@ -1,7 +1,7 @@
 """A run's checkpoints: the ``checkpoints/LATEST`` pointer, the replay buffer and the
 training state as data, and the run folder's lock.
 
-A checkpoint folder ``ep-NNNNN/`` holds ``model.zip`` (``uavfire.training.model_files``),
+A checkpoint folder ``ep-NNNNN/`` holds ``model.zip`` (``uavfire.models.files``),
 ``replay.npz``, ``state.json`` (episode counter, env counters and reward normalisers, step
 and update counters, the gradient steps still owed, the generators' states) and ``rng.npz``
 (torch's, CUDA's and numpy's global generator states as arrays).  Together they are the

@@ -18,7 +18,7 @@ transitions, which on short-episode scenarios is a few hundred episodes: the mod
 before it are the initialised network, flying inside what is not learned (APE2's search
 candidates, the controller, the geofence).  That network often survives, so by success alone
 it won the choice of some runs and delivered a "trained" policy that had learned nothing.
-A model whose file records no gradient step (:func:`uavfire.training.model_files.gradient_updates`)
+A model whose file records no gradient step (:func:`uavfire.models.files.gradient_updates`)
 is therefore neither measured nor chosen; a run that never trained chooses among all its
 models, and its ``best.json`` says so (``"trained": false``).  What the initialised network
 does is measured on its own, as the ``untrained`` baseline.
@@ -92,7 +92,7 @@ def trained_models(
     ones left out, and whether any model was trained: a model saved before its first
     gradient step is not a candidate (a file that does not say counts as trained), unless
     no model was trained, when all are."""
-    from uavfire.training.model_files import gradient_updates
+    from uavfire.models.files import gradient_updates
 
     untrained = [(n, p) for n, p in models if gradient_updates(p) == 0]
     if len(untrained) == len(models):

@@ -9,8 +9,13 @@ Run folder (``--out``, default ``runs/<scenario>-<timestamp>``)::
     tensorboard/         episode/* and train/* scalars, x = episode
     trajectories/        episode_NNNNN.npz, every ``trajectory_every`` episodes and the last
     checkpoints/         ep-NNNNN/ (model.zip, replay.npz, state.json, rng.npz) and LATEST (its name)
-    models/              ep-NNNNN.zip, every checkpoint's policy; best.zip and best.json, the one
-                         that did best on validation episodes (``uavfire.training.selection``)
+    models/              ep-NNNNN.zip, every checkpoint's policy
+
+and what the command runs after the training, in the run's lock and log (``Trainer.train``'s
+``then``; ``uavfire train``'s is ``uavfire.cli.train.finish_run``)::
+
+    models/              best.zip and best.json, the kept model that did best on validation
+                         episodes (``uavfire.training.selection``)
     validation.csv       the validation of each compared model
     figures/             the paper's Figures 2–5 (``uavfire.viz.figures``)
     videos/final.mp4     the delivered policy (models/best.zip, else the last), unless --no-video
@@ -42,13 +47,17 @@ import signal
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from uavfire.errors import Interrupted, UserError
 from uavfire.fileio import atomic_write_text
+from uavfire.models.config import TrainConfig, save_yaml
+from uavfire.models.files import build_model, load_model, make_vec_env, save_model
 from uavfire.reward import TERMS
 from uavfire.training.checkpoints import (
     RunLock,
@@ -58,9 +67,7 @@ from uavfire.training.checkpoints import (
     save_replay,
     save_state,
 )
-from uavfire.training.config import TrainConfig, save_yaml
 from uavfire.training.metrics import METRIC_COLUMNS, SHARE_COLUMNS, metrics_row, recent_rows, truncate_metrics
-from uavfire.training.model_files import build_model, load_model, make_vec_env, save_model
 
 log = logging.getLogger("uavfire.train")
 
@@ -109,8 +116,10 @@ class Trainer:
         return build_model(self.config, env)
 
     # -------------------------------------------------------------- main
-    def train(self) -> Path:
-        """Run (or continue) the schedule; returns the run folder."""
+    def train(self, then: Callable[[Any], None] | None = None) -> Path:
+        """Run (or continue) the schedule, then ``then(model)`` (what the command does after the
+        training: the choice of the best model, the figures, the video), still in the run
+        folder's lock and with its log; returns the run folder."""
         import torch as th
         from stable_baselines3.common.logger import configure
 
@@ -160,7 +169,8 @@ class Trainer:
                 self._learn(model, env, start_episode, elapsed)
             else:
                 log.info("nothing to do: %d episodes already trained", start_episode)
-            self._finish(model)
+            if then is not None:
+                then(model)
         except BaseException:
             if not started:  # a failed start leaves nothing behind
                 self._teardown_logging()
@@ -185,127 +195,16 @@ class Trainer:
                     path.unlink(missing_ok=True)
 
     def _learn(self, model: Any, env: Any, start_episode: int, elapsed: float) -> None:
-        from stable_baselines3.common.callbacks import BaseCallback
         from tqdm import tqdm
 
-        trainer = self
         c = self.config
         metrics = open(self.run_dir / "metrics.csv", "a", newline="")  # noqa: SIM115 - closed below
-        writer = csv.DictWriter(metrics, fieldnames=METRIC_COLUMNS)
-        if metrics.tell() == 0:
-            writer.writeheader()
         started = time.perf_counter() - elapsed
         rows = recent_rows(self.run_dir / "metrics.csv", ROLLING)
-        recent_success = deque((row["success"] == "1" for row in rows), maxlen=ROLLING)
-        recent_reward = deque((float(row["reward"]) for row in rows), maxlen=ROLLING)
         bar = tqdm(total=c.episodes, initial=start_episode, unit="ep", dynamic_ncols=True, file=sys.stderr)
-
-        class EpisodeCallback(BaseCallback):
-            def __init__(self) -> None:
-                super().__init__()
-                self.stop = False
-                self.saved: Path | None = None
-                self.last_checkpoint = start_episode
-                self.updates_mark = model._n_updates
-                self.signals_seen = 0
-                self.episodes_at_signal = 0
-
-            def _on_step(self) -> bool:
-                if self.stop:
-                    return False
-                finished = env.pop_episode_summaries()
-                if finished:
-                    self._write(finished)
-                return self._carry_on()
-
-            def _write(self, finished: list) -> None:
-                self._top_up_updates(len(finished))
-                losses = model.pop_losses()
-                base = env.episodes_completed - len(finished)
-                for offset, summary in enumerate(finished):
-                    episode = base + offset
-                    if episode >= c.episodes:
-                        break
-                    shares, flown = (None, None)
-                    if hasattr(model, "take_episode_shares"):
-                        shares, flown = model.take_episode_shares(summary.sim)
-                    row = metrics_row(
-                        episode,
-                        summary,
-                        losses,
-                        model.num_timesteps,
-                        time.perf_counter() - started,
-                        shares,
-                        flown,
-                    )
-                    writer.writerow(row)
-                    trainer._log_tensorboard(model, row)
-                    if episode % c.trajectory_every == 0 or episode == c.episodes - 1:
-                        trainer._save_trajectory(episode, summary)
-                    recent_success.append(summary.success)
-                    recent_reward.append(summary.reward)
-                    bar.update(1)
-                    bar.set_postfix(
-                        level=summary.curriculum_level,
-                        success=f"{np.mean(recent_success):.0%}",
-                        reward=f"{np.mean(recent_reward):.1f}",
-                        refresh=False,
-                    )
-                metrics.flush()
-
-            def _carry_on(self) -> bool:
-                """After a first SIGINT/SIGTERM the episode under way is finished (the checkpoint
-                is then written between episodes, in ``_on_rollout_end``); after a second the run
-                stops after this step, checkpointed mid-episode."""
-                if signalled[1] == self.signals_seen:
-                    return True
-                if self.signals_seen == 0:
-                    self.episodes_at_signal = env.episodes_completed
-                    log.warning(
-                        "%s: finishing the episode under way (at most %d steps), then checkpointing; "
-                        "send it again to stop after this step",
-                        signal.Signals(signalled[0]).name,
-                        c.max_steps,
-                    )
-                self.signals_seen = signalled[1]
-                if self.signals_seen < 2:
-                    return True
-                done = min(env.episodes_completed, c.episodes)
-                log.warning(
-                    "second %s: stopping mid-episode; the resumed run redraws episode %d "
-                    "(it will not match an uninterrupted run exactly)",
-                    signal.Signals(signalled[0]).name,
-                    done,
-                )
-                self.saved = trainer._checkpoint(model, env, done, time.perf_counter() - started)
-                self.stop = True
-                return False
-
-            def _top_up_updates(self, episodes: int) -> None:
-                """Run the gradient steps these episodes are still owed (``min_updates_per_episode``)."""
-                if model.num_timesteps <= model.learning_starts or c.min_updates_per_episode == 0:
-                    self.updates_mark = model._n_updates
-                    return
-                owed = episodes * c.min_updates_per_episode - (model._n_updates - self.updates_mark)
-                if owed > 0:
-                    model.train(gradient_steps=owed, batch_size=model.batch_size)
-                    model.policy.set_training_mode(False)
-                self.updates_mark = model._n_updates
-
-            def _on_rollout_end(self) -> None:
-                """Checkpoints are written here, between a rollout and SB3's update of it."""
-                done = min(env.episodes_completed, c.episodes)
-                if self.stop or done == self.last_checkpoint:
-                    return
-                finishing = self.signals_seen > 0 and env.episodes_completed > self.episodes_at_signal
-                if done >= c.episodes or done - self.last_checkpoint >= c.checkpoint_every or finishing:
-                    self.saved = trainer._checkpoint(model, env, done, time.perf_counter() - started)
-                    self.last_checkpoint = done
-                    self.stop = done >= c.episodes or finishing
-
-        callback = EpisodeCallback()
-        budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
         signalled: list[int] = [0, 0]  # the last signal's number, signals received
+        callback = EpisodeCallback(self, model, env, start_episode, started, metrics, rows, bar, signalled)
+        budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
         previous = _catch_stop_signals(signalled)
         try:
             if self.resume and self.pending_gradient_steps:
@@ -412,65 +311,6 @@ class Trainer:
         if torn:
             log.warning("metrics.csv: dropped %d torn row(s) (a kill mid-write); those episodes rerun", torn)
 
-    # -------------------------------------------------------------- the end
-    def _finish(self, model: Any) -> None:
-        from uavfire.viz.figures import make_figures
-
-        self.best = None
-        if self.config.validation_every > 0:
-            from uavfire.training.selection import select_best
-
-            try:
-                self.best = select_best(self.run_dir, self.config, log=log.info)
-            except Exception as error:  # the trained run is kept; the choice can be redone
-                log.warning(
-                    "choosing the best model failed (%s: %s); the run is kept: "
-                    "uavfire select %s chooses again",
-                    type(error).__name__,
-                    error,
-                    self.run_dir,
-                )
-        try:
-            paths = make_figures(self.run_dir)
-            log.info("figures: %s", ", ".join(str(p) for p in paths))
-        except Exception as error:  # a figure failure must not lose the run
-            log.warning("figures failed: %s: %s", type(error).__name__, error)
-        if self.config.video:
-            self._video(model)
-
-    def _video(self, model: Any) -> None:
-        c = self.config
-        try:
-            from uavfire.viz.video import record_episodes
-        except ImportError as error:
-            log.warning("no video: uavfire.viz.video.record_episodes is unavailable (%s)", error)
-            return
-        try:
-            if self.best is not None:
-                from uavfire.training.model_files import load_team_policy
-
-                policy = load_team_policy(
-                    self.run_dir / "models" / "best.zip",
-                    c.scenario,
-                    num_drones=c.num_drones,
-                    env_overrides={**c.env_kwargs(), "curriculum_level": 5},
-                )
-            else:
-                policy = final_policy(model, c)
-            path = record_episodes(
-                c.scenario,
-                policy,
-                self.run_dir / "videos" / "final.mp4",
-                episodes=1,
-                steps=c.max_steps,
-                seed=c.seed,
-                env_overrides={**c.env_kwargs(), "curriculum_level": 5},
-                num_drones=c.num_drones,
-            )
-            log.info("video: %s", path)
-        except Exception as error:  # a rendering failure must not lose the run
-            log.warning("video failed (the run is kept): %s: %s", type(error).__name__, error)
-
 
 def _catch_stop_signals(signalled: list) -> dict:
     """Record SIGINT/SIGTERM in ``signalled`` (the last number, and a count) instead of dying
@@ -491,14 +331,144 @@ def _catch_stop_signals(signalled: list) -> dict:
     return previous
 
 
-def final_policy(model: Any, config: TrainConfig) -> Any:
-    """The trained team policy, obs (N, D) float32 → actions (N, 3): deterministic APE2
-    selection when the run used APE2, the actor alone otherwise (``uavfire.agents.policy``)."""
-    from uavfire.agents.policy import team_policy
+class EpisodeCallback(BaseCallback):
+    """The SB3 callback of a :class:`Trainer`'s run: each finished episode's ``metrics.csv``
+    row, TensorBoard scalars, trajectory and progress bar; the gradient steps an episode is
+    still owed (``min_updates_per_episode``); the checkpoints, written between a rollout and
+    SB3's update of it; the stop after a SIGINT / SIGTERM.
 
-    return team_policy(
-        model,
-        config.scenario if config.ape2 else None,
-        num_drones=config.num_drones,
-        env_overrides={**config.env_kwargs(), "curriculum_level": 5},
-    )
+    ``started`` is the run's start on ``time.perf_counter``'s clock (earlier sessions'
+    training time included), ``metrics`` the open ``metrics.csv``, ``rows`` its last
+    :data:`ROLLING` rows (the progress bar's rolling rates start from them), ``signalled`` the
+    list ``_catch_stop_signals`` fills (the last signal's number, signals received)."""
+
+    def __init__(
+        self,
+        trainer: Trainer,
+        model: Any,
+        env: Any,
+        start_episode: int,
+        started: float,
+        metrics: TextIO,
+        rows: list[dict[str, str]],
+        bar: Any,
+        signalled: list[int],
+    ) -> None:
+        super().__init__()
+        self.trainer = trainer
+        self.config = trainer.config
+        self.learner = model
+        self.vec_env = env
+        self.started = started
+        self.metrics = metrics
+        self.writer = csv.DictWriter(metrics, fieldnames=METRIC_COLUMNS)
+        if metrics.tell() == 0:
+            self.writer.writeheader()
+        self.recent_success = deque((row["success"] == "1" for row in rows), maxlen=ROLLING)
+        self.recent_reward = deque((float(row["reward"]) for row in rows), maxlen=ROLLING)
+        self.bar = bar
+        self.signalled = signalled
+        self.stop = False
+        self.saved: Path | None = None
+        self.last_checkpoint = start_episode
+        self.updates_mark = model._n_updates
+        self.signals_seen = 0
+        self.episodes_at_signal = 0
+
+    def _on_step(self) -> bool:
+        if self.stop:
+            return False
+        finished = self.vec_env.pop_episode_summaries()
+        if finished:
+            self._write(finished)
+        return self._carry_on()
+
+    def _write(self, finished: list) -> None:
+        model, env, c = self.learner, self.vec_env, self.config
+        self._top_up_updates(len(finished))
+        losses = model.pop_losses()
+        base = env.episodes_completed - len(finished)
+        for offset, summary in enumerate(finished):
+            episode = base + offset
+            if episode >= c.episodes:
+                break
+            shares, flown = (None, None)
+            if hasattr(model, "take_episode_shares"):
+                shares, flown = model.take_episode_shares(summary.sim)
+            row = metrics_row(
+                episode,
+                summary,
+                losses,
+                model.num_timesteps,
+                time.perf_counter() - self.started,
+                shares,
+                flown,
+            )
+            self.writer.writerow(row)
+            self.trainer._log_tensorboard(model, row)
+            if episode % c.trajectory_every == 0 or episode == c.episodes - 1:
+                self.trainer._save_trajectory(episode, summary)
+            self.recent_success.append(summary.success)
+            self.recent_reward.append(summary.reward)
+            self.bar.update(1)
+            self.bar.set_postfix(
+                level=summary.curriculum_level,
+                success=f"{np.mean(self.recent_success):.0%}",
+                reward=f"{np.mean(self.recent_reward):.1f}",
+                refresh=False,
+            )
+        self.metrics.flush()
+
+    def _carry_on(self) -> bool:
+        """After a first SIGINT/SIGTERM the episode under way is finished (the checkpoint
+        is then written between episodes, in ``_on_rollout_end``); after a second the run
+        stops after this step, checkpointed mid-episode."""
+        env, c, signalled = self.vec_env, self.config, self.signalled
+        if signalled[1] == self.signals_seen:
+            return True
+        if self.signals_seen == 0:
+            self.episodes_at_signal = env.episodes_completed
+            log.warning(
+                "%s: finishing the episode under way (at most %d steps), then checkpointing; "
+                "send it again to stop after this step",
+                signal.Signals(signalled[0]).name,
+                c.max_steps,
+            )
+        self.signals_seen = signalled[1]
+        if self.signals_seen < 2:
+            return True
+        done = min(env.episodes_completed, c.episodes)
+        log.warning(
+            "second %s: stopping mid-episode; the resumed run redraws episode %d "
+            "(it will not match an uninterrupted run exactly)",
+            signal.Signals(signalled[0]).name,
+            done,
+        )
+        self.saved = self.trainer._checkpoint(self.learner, env, done, time.perf_counter() - self.started)
+        self.stop = True
+        return False
+
+    def _top_up_updates(self, episodes: int) -> None:
+        """Run the gradient steps these episodes are still owed (``min_updates_per_episode``)."""
+        model, c = self.learner, self.config
+        if model.num_timesteps <= model.learning_starts or c.min_updates_per_episode == 0:
+            self.updates_mark = model._n_updates
+            return
+        owed = episodes * c.min_updates_per_episode - (model._n_updates - self.updates_mark)
+        if owed > 0:
+            model.train(gradient_steps=owed, batch_size=model.batch_size)
+            model.policy.set_training_mode(False)
+        self.updates_mark = model._n_updates
+
+    def _on_rollout_end(self) -> None:
+        """Checkpoints are written here, between a rollout and SB3's update of it."""
+        env, c = self.vec_env, self.config
+        done = min(env.episodes_completed, c.episodes)
+        if self.stop or done == self.last_checkpoint:
+            return
+        finishing = self.signals_seen > 0 and env.episodes_completed > self.episodes_at_signal
+        if done >= c.episodes or done - self.last_checkpoint >= c.checkpoint_every or finishing:
+            elapsed = time.perf_counter() - self.started
+            self.saved = self.trainer._checkpoint(self.learner, env, done, elapsed)
+            self.last_checkpoint = done
+            self.stop = done >= c.episodes or finishing

@@ -1,7 +1,5 @@
-"""Pictures of the simulation: off-screen rendering and MP4s (``render``), the choice of
-OpenGL backend made before ``mujoco`` loads (``glbackend``), a training run's figures
-(``figures``) and the scenario overview (``scenario_figures``).
-
-This package's ``__init__`` imports nothing: ``uavfire/__init__.py`` imports
-``uavfire.viz.glbackend`` before anything that imports ``mujoco``.
+"""Reports drawn from a run or a scenario: a training run's figures (``figures``), the
+rollout-and-video loop (``video``) and the scenario overview (``scenario_figures``).  One
+frame of an arena is drawn by ``uavfire.rendering``, below; a sweep's figures are
+``uavfire.sweep.figures``.
 """

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uavfire.fileio import LIMITS, ZIP_ERRORS, InputFileError, open_input, open_npz
+from uavfire.fileio import LIMITS, ZIP_ERRORS, InputFileError, open_input, open_npz, save_figure
 
 WINDOW = 20  # paper: 20-episode moving average and success window
 
@@ -97,7 +97,7 @@ def make_figures(run_dir: str | Path) -> list[Path]:
             axis.set_yscale("log")
         axis.set_xlabel("episode")
         axis.set_title(title)
-    written.append(_save(figure, out / "fig2_losses.png"))
+    written.append(save_figure(figure, out / "fig2_losses.png"))
 
     # Figure 3: length, success, reward.
     figure, axes = plt.subplots(1, 3, figsize=(15, 3.5))
@@ -114,7 +114,7 @@ def make_figures(run_dir: str | Path) -> list[Path]:
     axes[2].set_title("(c) episode reward (team)")
     for axis in axes:
         axis.set_xlabel("episode")
-    written.append(_save(figure, out / "fig3_training.png"))
+    written.append(save_figure(figure, out / "fig3_training.png"))
 
     # Figure 4: distance to fire.
     figure, axis = plt.subplots(figsize=(8, 4))
@@ -136,7 +136,7 @@ def make_figures(run_dir: str | Path) -> list[Path]:
     axis.set_ylabel("distance to nearest fire surface (m)")
     axis.set_ylim(bottom=0)
     axis.legend(loc="upper right")
-    written.append(_save(figure, out / "fig4_distance.png"))
+    written.append(save_figure(figure, out / "fig4_distance.png"))
 
     written.append(plot_trajectories(run_dir, out / "fig5_trajectories.png"))
     return written
@@ -183,15 +183,4 @@ def plot_trajectories(run_dir: Path, path: Path) -> Path:
     axis.set_title("trajectories (blue: started left, red: started right; darker = later)")
     if files:
         axis.legend(fontsize=7, loc="upper right", ncol=2)
-    return _save(figure, path)
-
-
-def _save(figure, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    figure.tight_layout()
-    temporary = path.with_name(f".{path.stem}.tmp.png")
-    figure.savefig(temporary, dpi=120)
-    plt.close(figure)
-    temporary.replace(path)
-    return path
+    return save_figure(figure, path)

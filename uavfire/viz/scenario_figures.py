@@ -59,7 +59,7 @@ def render_scenario(
 ) -> np.ndarray:
     """One scenario at reset as an (height, width, 3) uint8 picture, without overlay."""
     from uavfire.env import FireTeamEnv
-    from uavfire.viz.render import SceneRenderer
+    from uavfire.rendering import SceneRenderer
 
     env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed)
     env.reset(seed=seed)
@@ -251,7 +251,7 @@ def check_arguments(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavfire.viz.render import GLBackendError
+    from uavfire.rendering import GLBackendError
 
     check_arguments(args)
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own

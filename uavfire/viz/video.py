@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from uavfire.outputs import check_output_file, make_parent
-from uavfire.viz.render import SceneRenderer, resolve_camera
+from uavfire.rendering import SceneRenderer, resolve_camera
 
 log = logging.getLogger(__name__)
 

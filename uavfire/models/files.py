@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from uavfire.fileio import LIMITS, InputFileError, MiB, check_input_file, open_zip, read_zip_entry
-from uavfire.training.config import TrainConfig, from_mapping, load_yaml, with_legacy_fields
+from uavfire.models.config import TrainConfig, from_mapping, load_yaml, with_legacy_fields
 
 METADATA = "uavfire.json"
 FORMAT = 1

@@ -168,7 +168,7 @@ def backend_error_message(reasons: dict[str, str], working: str | None = None) -
 def ensure_gl_backend() -> str:
     """Make sure off-screen rendering works in this process; returns the backend.
 
-    ``uavfire`` picks the backend before ``mujoco`` loads (``uavfire.viz.glbackend``: EGL,
+    ``uavfire`` picks the backend before ``mujoco`` loads (``uavfire.glbackend``: EGL,
     else OSMesa).  When the bound backend still fails (say libEGL loads but no EGL
     driver does), the others are tried in fresh interpreters and ``GLBackendError``
     says which system package is missing, or which ``MUJOCO_GL`` works instead.

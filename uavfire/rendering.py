@@ -13,12 +13,12 @@ drives the trail through the ``reset()`` / ``record()`` hooks.  Videos of a poli
 OpenGL backend
 --------------
 MuJoCo binds its GL backend when ``mujoco`` is first imported, from ``MUJOCO_GL``, and
-cannot switch later in the process.  So ``uavfire.viz.glbackend`` picks one before
+cannot switch later in the process.  So ``uavfire.glbackend`` picks one before
 ``mujoco`` loads: EGL when libEGL loads (hardware EGL on a GPU, Mesa's software EGL on
 a CPU), else OSMesa.  The first renderer checks that the bound backend works; when it
 does not, the other one is tried in a fresh interpreter, and ``GLBackendError`` names
 the missing system package, or the ``MUJOCO_GL`` value that works instead (all of it in
-``uavfire.viz.glbackend``).
+``uavfire.glbackend``).
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from uavfire.glbackend import GLBackendError, ensure_gl_backend
 from uavfire.scene import TEAM_COLOURS
-from uavfire.viz.glbackend import GLBackendError, ensure_gl_backend
 
 if TYPE_CHECKING:
     from uavfire.scene import ArenaPhysics

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from uavfire.viz.figures import _save
+from uavfire.fileio import save_figure
 
 FIRES_COLOUR = "tab:orange"
 CELLS_COLOUR = "tab:blue"
@@ -300,11 +300,11 @@ def make_sweep_figures(out: str | Path) -> list[Path]:
                 continue
             figure, axis = plt.subplots(figsize=(max(5.0, inches * len(rows) + 3.0), 4.0))
             draws[name](axis, scenario, rows)
-            written.append(_save(figure, folder / f"{name}_s{scenario}.png"))
+            written.append(save_figure(figure, folder / f"{name}_s{scenario}.png"))
     if scenarios:
         for name, draw in draws.items():
             figure, axes = plt.subplots(2, 3, figsize=(18, 9))
             for index, axis in enumerate(axes.ravel()):
                 draw(axis, index + 1, by_scenario.get(index + 1, []))
-            written.append(_save(figure, folder / f"{name}_sheet.png"))
+            written.append(save_figure(figure, folder / f"{name}_sheet.png"))
     return written

@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from uavfire.fileio import atomic_write_text, read_yaml_file
+from uavfire.observation import LAST_CURRICULUM_LEVEL
 from uavfire.validation import (
     NON_NEGATIVE,
     POSITIVE,
@@ -166,7 +167,7 @@ class TrainConfig:
 
     def level(self, episode: int) -> int:
         """Paper's curriculum: the level (1…5) of the episode with this 0-based index."""
-        return min(5, 1 + episode // self.episodes_per_level)
+        return min(LAST_CURRICULUM_LEVEL, 1 + episode // self.episodes_per_level)
 
     def env_kwargs(self) -> dict[str, Any]:
         """Overrides for ``FireTeamEnv``."""
