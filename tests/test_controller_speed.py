@@ -1,8 +1,9 @@
-"""The compiled quadrotor cascade (``uavfire/dynamics/cascade.py``) against the scalar Python
-per-drone controller it replaces (``backend="python"``: the old ``apply`` and the numpy
-geofence of ``DroneDynamics.fence``): the same motor commands, external forces and trajectory
-to 1e-9 over hundreds of physics steps of random setpoints, for both airframes, with the
-fidelity options off and on, and for the drones of two scenes stacked into one call."""
+"""The compiled quadrotor cascade (``uavfire/dynamics/cascade.py``) against the same function
+run by the interpreter (``backend="python"``), and its geofence against the numpy one of
+``DroneDynamics.fence`` (which the kinematic drone and the baselines use): the same motor
+commands, external forces and trajectory to 1e-9 over hundreds of physics steps of random
+setpoints, for both airframes, with the fidelity options off and on, and for the drones of two
+scenes stacked into one call."""
 
 import copy
 
@@ -34,7 +35,7 @@ OPTIONS = {
 
 def physics_pair(name, params, num_drones):
     """Two scenes flying the same airframe: one under the compiled cascade, one under the
-    scalar Python reference."""
+    same cascade uncompiled (the Python reference)."""
     compiled = load_dynamics(name, params)
     reference = QuadrotorDynamics(compiled.params, compiled.name, backend="python")
     assert (compiled.backend, reference.backend) == ("compiled", "python")
@@ -65,7 +66,7 @@ def fly_pair(compiled, reference, rng, fence, steps=STEPS):
     limit binds); the commands and forces must agree at every step.  Returns how many rotor
     commands sat on a thrust limit, and the largest differences seen.  Both run as the scene
     runs them: one ``controller`` per setpoint, called before every physics step; every other
-    segment the compiled side goes through ``apply`` (no fence) or ``_apply_compiled``."""
+    segment the compiled side goes through ``apply`` (no fence) or ``_apply_cascade``."""
     top = compiled.dynamics.top_speed
     n = compiled.spec.num_drones
     saturated = 0
@@ -84,7 +85,7 @@ def fly_pair(compiled, reference, rng, fence, steps=STEPS):
         elif fence is None:
             compiled.dynamics.apply(compiled.data, setpoints)
         else:
-            compiled.dynamics._apply_compiled(compiled.data, setpoints, fence)
+            compiled.dynamics._apply_cascade(compiled.data, setpoints, fence)
         for field in ("ctrl", "xfrc_applied"):
             np.testing.assert_allclose(
                 getattr(compiled.data, field), getattr(reference.data, field), rtol=0, atol=1e-9
@@ -107,7 +108,7 @@ def fly_pair(compiled, reference, rng, fence, steps=STEPS):
 @pytest.mark.parametrize("name", ["f450", "cf2"])
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 @pytest.mark.parametrize("fenced", [False, True], ids=["free", "geofence"])
-def test_compiled_cascade_reproduces_the_scalar_controller(name, option, fenced):
+def test_compiled_cascade_reproduces_the_python_cascade(name, option, fenced):
     rng = np.random.default_rng([sorted(OPTIONS).index(option), int(fenced), len(name)])
     compiled, reference = physics_pair(name, OPTIONS[option], num_drones=3)
     state = random_start(rng, 3, low_altitude=option == "all")
@@ -120,7 +121,26 @@ def test_compiled_cascade_reproduces_the_scalar_controller(name, option, fenced)
     assert moved > 0.5  # the drones flew: the trajectory comparison is not of a hover
 
 
-def test_fence_on_the_compiled_path_matches_the_numpy_fence_near_every_face():
+def test_the_kernels_fence_is_the_numpy_fence():
+    """``cascade._fenced``, axis by axis, gives ``DroneDynamics.fence``'s setpoints: inside,
+    near and past every face, at and beyond the top speed."""
+    dynamics = physics_pair("f450", {}, num_drones=1)[0].dynamics
+    rng = np.random.default_rng(2)
+    positions = rng.uniform(FENCE[0] - 0.3, FENCE[1] + 0.3, (400, 3))
+    positions[:100] = np.clip(positions[:100], FENCE[0], FENCE[0] + 0.5)  # close to the low faces
+    setpoints = rng.uniform(-1.5, 1.5, (400, 3)) * dynamics.top_speed
+    expected = dynamics.fence(positions, setpoints, *FENCE)
+    lag, gain = dynamics.velocity_time_constant, 0.5 / dynamics.velocity_time_constant
+    braking = dynamics.braking_acceleration
+    fenced = [
+        [cascade._fenced(s[a], p[a], FENCE[0, a], FENCE[1, a], braking[a], lag, gain) for a in range(3)]
+        for p, s in zip(positions, setpoints)
+    ]
+    np.testing.assert_allclose(fenced, expected, rtol=0, atol=1e-12)
+    assert (np.abs(expected - setpoints) > 1e-3).mean() > 0.1  # the fence bound many of them
+
+
+def test_fence_on_the_compiled_path_matches_the_reference_near_every_face():
     """Drones started just inside each face, commanded outward at full speed."""
     compiled, reference = physics_pair("f450", {}, num_drones=6)
     positions = np.array(

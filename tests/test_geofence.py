@@ -51,7 +51,7 @@ def adversarial_sequences(scenario: int) -> list:
     return out
 
 
-@pytest.mark.skipif(not cascade.NUMBA, reason="numba is not installed (the scalar path is too slow here)")
+@pytest.mark.skipif(not cascade.NUMBA, reason="numba is not installed (uncompiled, too slow here)")
 @pytest.mark.parametrize("model", ["f450", "cf2"])
 @pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5, 6])
 def test_no_command_sequence_reaches_a_face(scenario, model):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from uavfire.dynamics.cascade import stopping_speed
 from uavfire.observation import decode
 
 BASELINES = ("random", "lawnmower", "orbit", "divided")
@@ -295,8 +296,7 @@ class DividedPolicy(_Geometry):
         reaction lag (the next command comes a period later)."""
         a = float(self.dynamics.braking_acceleration[0])
         lag = float(self.dynamics.velocity_time_constant) + self.spec.control_period
-        distance = np.maximum(distance, 0.0)
-        return a * (np.sqrt(lag * lag + 2.0 * distance / a) - lag)
+        return stopping_speed(np.maximum(distance, 0.0), a, lag)
 
     def _fenced(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """``velocity`` as the controller's geofence limits it at ``position``."""

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavfire.dynamics.base import velocity_setpoints
+from uavfire.dynamics.cascade import stopping_distance
 from uavfire.observation import LAST_CURRICULUM_LEVEL, DecodedObservation, ObservationSpec, decode
 from uavfire.validation import NON_NEGATIVE, POSITIVE, PROBABILITY, Flag, Integer, Number, check_fields
 
@@ -438,7 +439,7 @@ class ImmediateRewardPredictor:
         """Metres a drone moving at ``speed`` (m/s, ≥ 0) covers before it stops, braking at
         ``acceleration`` (m/s²) after one lag of reaction, plus ``STOP_MARGIN``."""
         speed = np.maximum(speed, 0.0)
-        return speed * self.velocity_lag + speed**2 / (2.0 * acceleration) + self.STOP_MARGIN
+        return stopping_distance(speed, acceleration, self.velocity_lag) + self.STOP_MARGIN
 
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         c = self.config

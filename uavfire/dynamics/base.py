@@ -17,6 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from uavfire.dynamics.cascade import stopping_speed
+
 
 class DroneDynamics(abc.ABC):
     """Interface of a drone model with its low-level controller."""
@@ -102,9 +104,7 @@ class DroneDynamics(abc.ABC):
         reacts after one velocity lag τ, then brakes at ``acceleration`` (m/s², default the
         horizontal braking acceleration), d = v·τ + v²/(2a), solved for v."""
         a = self.braking_acceleration[0] if acceleration is None else acceleration
-        lag = self.velocity_time_constant
-        distance = np.maximum(distance, 0.0)
-        return a * (np.sqrt(lag * lag + 2.0 * distance / a) - lag)
+        return stopping_speed(np.maximum(distance, 0.0), a, self.velocity_time_constant)
 
     def fence(self, positions: np.ndarray, setpoints: np.ndarray, low: np.ndarray, high: np.ndarray):
         """Velocity setpoints (N, 3) limited so that every drone stops with its centre inside
@@ -119,8 +119,8 @@ class DroneDynamics(abc.ABC):
         down = np.minimum(self.stopping_speed(room_low, braking), gain * room_low)
         return np.minimum(np.maximum(setpoints, -down), up)
 
-    # The rest of the geofence law, inside the quadrotor cascade (``uavfire/dynamics/cascade.py``,
-    # the same in ``QuadrotorDynamics``'s scalar path); it acts only with a fence:
+    # The rest of the geofence law, inside the quadrotor cascade (``uavfire/dynamics/cascade.py``);
+    # it acts only with a fence:
     #: The guard brakes on the measured state: where the velocity toward a face, after
     #: ``GUARD_LAG`` s of reaction, needs more than ``guard_acceleration`` to stop at the fence
     #: line, that axis commands at least the deceleration it needs (up to the tilt or vertical

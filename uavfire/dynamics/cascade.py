@@ -1,15 +1,16 @@
 """The quadrotor's cascaded controller (and the geofence on its setpoints) for many drones in
-one compiled call per physics step.
+one compiled call per physics step, and the braking rule that the geofence, the baselines and
+APE2's reward predictor plan stops with (:func:`stopping_speed`, :func:`stopping_distance`).
 
-``control_step`` is the per-drone scalar cascade of ``QuadrotorDynamics._apply_scalar``,
-operation for operation, looped over rows of drones in numba-compiled code: one call writes
-the commands of every drone of a scene, with no numpy call and no Python float in between.
-The state arrays carry a leading scene axis (``qpos`` (K, nq), ``xfrc`` (K, nbody, 6), …) and
-each drone row names its scene, so the same call can serve the drones of K simulators whose
-states are stacked; a single scene passes its ``MjData`` arrays as (1, …) views.
+``control_step`` is the per-drone scalar cascade, looped over rows of drones; numba compiles
+it (:func:`kernel`), so that one call writes the commands of every drone of a scene, with no
+numpy call and no Python float in between.  The state arrays carry a leading scene axis
+(``qpos`` (K, nq), ``xfrc`` (K, nbody, 6), …) and each drone row names its scene, so the same
+call can serve the drones of K simulators whose states are stacked; a single scene passes its
+``MjData`` arrays as (1, …) views.
 
-Without numba installed ``QuadrotorDynamics`` falls back to its scalar Python path (the
-reference the tests compare this kernel against).
+``QuadrotorDynamics(backend="python")``, and every quadrotor where numba is not installed,
+runs ``control_step`` itself, uncompiled: the reference the tests compare the kernel against.
 """
 
 from __future__ import annotations
@@ -21,8 +22,9 @@ import math
 import numpy as np
 
 NUMBA = importlib.util.find_spec("numba") is not None
-"""Whether numba is installed (a declared dependency); without it the plug-in runs its scalar
-Python path.  numba itself is imported on first use, so ``import uavfire`` stays light."""
+"""Whether numba is installed (a declared dependency); without it the plug-in runs
+``control_step`` uncompiled.  numba itself is imported on first use, so ``import uavfire``
+stays light."""
 
 # Columns of ``index`` (int64, one row per drone).
 I_SCENE, I_QPOS, I_QVEL, I_BODY, I_ACT = 0, 1, 2, 3, 4
@@ -264,8 +266,7 @@ def control_step(
                 command = c0 if r == 0 else c1 if r == 1 else c2 if r == 2 else c3
                 p = C_ROTOR_POS + 3 * r
                 rotor_z = height + r20 * const[i, p] + r21 * const[i, p + 1] + r22 * const[i, p + 2]
-                ratio = radius / (4.0 * max(rotor_z, 0.5 * radius))
-                extra = (1.0 / (1.0 - ratio * ratio) - 1.0) * command
+                extra = (_ground_effect_gain(rotor_z, radius) - 1.0) * command
                 w = C_ROTOR_WRENCH + 6 * r
                 f0 += extra * const[i, w]
                 f1 += extra * const[i, w + 1]
@@ -285,12 +286,28 @@ def control_step(
         ctrl[k, index[i, I_ACT + 3]] = c3
 
 
+def stopping_distance(speed, acceleration, lag):
+    """Metres a drone moving at ``speed`` (m/s, ≥ 0) covers before it stops: it reacts after
+    ``lag`` s, then brakes at ``acceleration`` (m/s²), d = v·τ + v²/(2a).  Numbers or arrays."""
+    return speed * lag + speed**2 / (2.0 * acceleration)
+
+
+def stopping_speed(distance, acceleration, lag):
+    """The largest speed (m/s) from which a drone stops within ``distance`` (m, ≥ 0): d = v·τ +
+    v²/(2a) (:func:`stopping_distance`) solved for v.  Numbers or arrays."""
+    return acceleration * (np.sqrt(lag * lag + 2.0 * distance / acceleration) - lag)
+
+
+_stopping_speed = stopping_speed
+"""What the kernel calls: :func:`kernel` compiles it in place, ``stopping_speed`` stays Python."""
+
+
 def _fenced(setpoint, position, low, high, braking, lag, gain):
     """One axis of ``DroneDynamics.fence``, in its order of operations."""
     room_high = max(high - position, 0.0)
     room_low = max(position - low, 0.0)
-    up = min(braking * (math.sqrt(lag * lag + 2.0 * room_high / braking) - lag), gain * room_high)
-    down = min(braking * (math.sqrt(lag * lag + 2.0 * room_low / braking) - lag), gain * room_low)
+    up = min(_stopping_speed(room_high, braking, lag), gain * room_high)
+    down = min(_stopping_speed(room_low, braking, lag), gain * room_low)
     return min(max(setpoint, -down), up)
 
 
@@ -346,6 +363,18 @@ def _tilt_limited(ax, ay, bx, by, tilt_cap):
     return ax, ay
 
 
+def ground_effect_gain(height, radius):
+    """Cheeseman–Bennett thrust factor 1 / (1 − (R / 4z)²) of a rotor of radius ``radius``
+    (R) ``height`` m (z) above the floor, with z held ≥ R/2 (the formula diverges at z = R/4;
+    the gain stays ≤ 4/3)."""
+    ratio = radius / (4.0 * max(height, 0.5 * radius))
+    return 1.0 / (1.0 - ratio * ratio)
+
+
+_ground_effect_gain = ground_effect_gain
+"""What the kernel calls (compiled in place by :func:`kernel`)."""
+
+
 @functools.cache
 def kernel():
     """``control_step`` compiled by numba (cached on disk: a few seconds the first time on a
@@ -354,7 +383,9 @@ def kernel():
         raise ValueError("the compiled quadrotor controller needs numba (pip install numba)")
     import numba
 
-    global _fenced, _guard, _tilt_limited
+    global _fenced, _guard, _tilt_limited, _stopping_speed, _ground_effect_gain
+    _stopping_speed = numba.njit(cache=True, inline="always")(_stopping_speed)
+    _ground_effect_gain = numba.njit(cache=True, inline="always")(_ground_effect_gain)
     _fenced = numba.njit(cache=True, inline="always")(_fenced)
     _guard = numba.njit(cache=True, inline="always")(_guard)
     _tilt_limited = numba.njit(cache=True, inline="always")(_tilt_limited)

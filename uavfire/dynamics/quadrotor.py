@@ -12,8 +12,9 @@ accelerations and rates (they multiply mass and inertia), so one set flies airfr
 of any size; F450 and Crazyflie 2 share them.
 
 The cascade runs as one compiled call per physics step for all drones of a scene, geofence
-included (``uavfire/dynamics/cascade.py``, numba); ``backend="python"`` keeps the scalar
-per-drone Python path it reproduces to rounding (``tests/test_controller_speed.py``).
+included (``uavfire/dynamics/cascade.py``, numba); ``backend="python"`` runs the same function
+uncompiled, the reference the compiled one reproduces to rounding
+(``tests/test_controller_speed.py``).
 
 Fidelity options, each off by default (``QuadrotorParams``): a first-order motor lag,
 steady wind with seeded Gauss–Markov gusts acting through the body's linear drag, and
@@ -49,8 +50,9 @@ GUST_SEED = 20240
 _NOISE_BLOCK = 1000
 """Physics steps of gust noise drawn at a time (one numpy call instead of one a step)."""
 BACKENDS = ("auto", "compiled", "python")
-"""``QuadrotorDynamics(backend=…)``: ``"compiled"`` the numba cascade, ``"python"`` the scalar
-per-drone reference path, ``"auto"`` the compiled one where numba is installed."""
+"""``QuadrotorDynamics(backend=…)``: ``"compiled"`` the numba cascade, ``"python"`` the same
+``cascade.control_step`` run by the interpreter (the reference; slow), ``"auto"`` the compiled
+one where numba is installed."""
 
 
 @dataclass(frozen=True)
@@ -233,16 +235,11 @@ class QuadrotorDynamics(DroneDynamics):
         self.thrust_range = model.actuator_ctrlrange[self.actuator_index]  # (N, 4, 2)
         self._thrust_low = self.thrust_range[..., 0].copy()
         self._thrust_high = self.thrust_range[..., 1].copy()
-        # Plain-Python copies for the per-step loop in `apply`.
         self._count = len(self.body_ids)
         self._qpos_adr = [int(a) for a in qpos]
         self._qvel_adr = [int(a) for a in qvel]
         self._body_list = [int(b) for b in self.body_ids]
         self._mass_list = [float(m) for m in self.mass]
-        self._inertia_list = self.inertia.tolist()
-        self._mixer_list = self.allocation_inverse.tolist()
-        self._range_list = [(r[:, 0].tolist(), r[:, 1].tolist()) for r in self.thrust_range]
-        self._actuator_list = [a.tolist() for a in self.actuator_index]
         # Largest collective thrust (all rotors at the top of their range, along body z).
         self.max_collective_thrust = np.einsum(
             "nj,nj->n", np.array([np.linalg.inv(a)[0] for a in self.allocation_inverse]), self._thrust_high
@@ -265,7 +262,6 @@ class QuadrotorDynamics(DroneDynamics):
         )
         self._vertical_limit = self.max_vertical_acceleration
         self._timestep = float(model.opt.timestep)
-        self._vertical_integral = [0.0] * self._count
         self._bind_fidelity(model, prefixes)
         self._pack_kernel()
         self._bound = True
@@ -276,14 +272,11 @@ class QuadrotorDynamics(DroneDynamics):
         dt = self._timestep
         self._lag_on = params.motor_time_constant > 0
         self._lag_alpha = 1.0 - math.exp(-dt / params.motor_time_constant) if self._lag_on else 1.0
-        self._rotor_state = self.hover_thrust().tolist()
         self._gust_on = params.gust_intensity > 0
         self._wind_on = any(w != 0 for w in params.wind) or self._gust_on
         self._gust_decay = math.exp(-dt / params.gust_time_constant)
         self._gust_drive = params.gust_intensity * math.sqrt(1.0 - self._gust_decay**2)
         self._gust_rng = np.random.default_rng(GUST_SEED)
-        self._gust = [[0.0, 0.0, 0.0] for _ in range(self._count)]
-        self._noise: list[list[float]] = []
         self._noise_at = 0
         self._ground_on = bool(params.ground_effect)
         if not self._ground_on:
@@ -315,7 +308,7 @@ class QuadrotorDynamics(DroneDynamics):
         self._rotor_radius = float(radius)
 
     def _pack_kernel(self) -> None:
-        """The compiled cascade's arrays (layouts in ``uavfire/dynamics/cascade.py``)."""
+        """The cascade's arrays (layouts in ``uavfire/dynamics/cascade.py``)."""
         count, params, gains = self._count, self.params, self.params.gains
         index = np.zeros((count, cascade.INDEX_COLUMNS), dtype=np.int64)
         index[:, cascade.I_QPOS] = self._qpos_adr
@@ -378,7 +371,11 @@ class QuadrotorDynamics(DroneDynamics):
         self._noise_block = cascade.empty_noise(count)
         self._no_fence = np.zeros((2, 3))
         self._views: tuple | None = None
-        self._kernel = cascade.kernel() if self.backend == "compiled" else None
+        self._kernel = self._cascade()
+
+    def _cascade(self):
+        """The cascade this plug-in runs: compiled, or ``cascade.control_step`` itself."""
+        return cascade.kernel() if self.backend == "compiled" else cascade.control_step
 
     @staticmethod
     def _unit_wrench(model: mujoco.MjModel, body: int, actuator: int) -> tuple[np.ndarray, np.ndarray]:
@@ -406,11 +403,9 @@ class QuadrotorDynamics(DroneDynamics):
     # ---------------------------------------------------------------- control
     def reset(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> None:
         data.xfrc_applied[self.body_ids] = 0.0
-        self._vertical_integral = [0.0] * self._count
-        self._rotor_state = self.hover_thrust().tolist()
         state = self._kernel_state
         state[:] = 0.0
-        state[:, cascade.S_ROTOR : cascade.S_ROTOR + 4] = self._rotor_state
+        state[:, cascade.S_ROTOR : cascade.S_ROTOR + 4] = self.hover_thrust()
         if self._gust_on:
             if rng is not None:
                 # A child stream: the episode's generator is not advanced, so turning gusts on
@@ -418,9 +413,8 @@ class QuadrotorDynamics(DroneDynamics):
                 self._gust_rng = rng.spawn(1)[0]
             sigma = self.params.gust_intensity
             gust = sigma * self._gust_rng.standard_normal((self._count, 3))
-            self._gust = gust.tolist()
             state[:, cascade.S_GUST : cascade.S_GUST + 3] = gust
-            self._noise, self._noise_at = [], 0
+            self._noise_at = 0
             self._noise_block = cascade.empty_noise(self._count)
 
     def hover_thrust(self) -> np.ndarray:
@@ -428,19 +422,6 @@ class QuadrotorDynamics(DroneDynamics):
         wrench = np.zeros((len(self.mass), 4))
         wrench[:, 0] = self.mass * self.gravity
         return np.einsum("nij,nj->ni", self.allocation_inverse, wrench)
-
-    def _advance_gusts(self) -> None:
-        """One physics step of the Gauss–Markov gusts: g ← a·g + σ·√(1 − a²)·n."""
-        if self._noise_at >= len(self._noise):
-            self._noise = self._gust_rng.standard_normal((_NOISE_BLOCK, self._count * 3)).tolist()
-            self._noise_at = 0
-        noise = self._noise[self._noise_at]
-        self._noise_at += 1
-        a, b = self._gust_decay, self._gust_drive
-        for i, gust in enumerate(self._gust):
-            gust[0] = a * gust[0] + b * noise[3 * i]
-            gust[1] = a * gust[1] + b * noise[3 * i + 1]
-            gust[2] = a * gust[2] + b * noise[3 * i + 2]
 
     def set_wind(self, wind: tuple[float, float, float]) -> None:
         """Replace the steady wind (m/s, world frame; checked as the ``wind`` parameter) from
@@ -456,53 +437,22 @@ class QuadrotorDynamics(DroneDynamics):
         """Air velocity (m/s, world) at drone ``index`` now: the steady wind plus its gust."""
         wx, wy, wz = self.params.wind
         if self._gust_on:
-            if self.backend == "compiled":
-                gx, gy, gz = self._kernel_state[index, cascade.S_GUST : cascade.S_GUST + 3].tolist()
-            else:
-                gx, gy, gz = self._gust[index]
+            gx, gy, gz = self._kernel_state[index, cascade.S_GUST : cascade.S_GUST + 3].tolist()
             return wx + gx, wy + gy, wz + gz
         return wx, wy, wz
 
     def ground_effect_gain(self, height: float) -> float:
         """Cheeseman–Bennett thrust factor 1 / (1 − (R / 4z)²) of a rotor ``height`` m above the
         floor, with z held ≥ R/2 (the formula diverges at z = R/4; the gain stays ≤ 4/3)."""
-        radius = self._rotor_radius
-        ratio = radius / (4.0 * max(height, 0.5 * radius))
-        return 1.0 / (1.0 - ratio * ratio)
-
-    def _ground_wrench(self, i: int, pz: float, r20: float, r21: float, r22: float, thrusts: list[float]):
-        """Body-frame (force, torque about the COM) of drone ``i``'s ground-effect extra thrust."""
-        total = [0.0] * 6
-        for (sx, sy, sz), wrench, thrust in zip(self._rotor_local[i], self._rotor_wrench[i], thrusts):
-            extra = (self.ground_effect_gain(pz + r20 * sx + r21 * sy + r22 * sz) - 1.0) * thrust
-            for k in range(6):
-                total[k] += extra * wrench[k]
-        return total
+        return cascade.ground_effect_gain(height, self._rotor_radius)
 
     def apply(self, data: mujoco.MjData, velocity_setpoints: np.ndarray) -> None:
-        if self.backend == "compiled":
-            self._apply_compiled(data, velocity_setpoints, None)
-        else:
-            self._apply_scalar(data, velocity_setpoints)
+        self._apply_cascade(data, velocity_setpoints, None)
 
     def controller(self, data, velocity_setpoints, fence=None, positions=None):
         if fence is not None and type(self).fence is not DroneDynamics.fence:
             # A subclass with its own geofence rule: its setpoints, without the guard.
             return super().controller(data, velocity_setpoints, fence, positions)
-        if self.backend != "compiled":
-            # The scalar reference path: the numpy fence on the setpoints, then the cascade
-            # with the rest of the fence law (guard, floor band, mixer).
-            if fence is None:
-                return functools.partial(self._apply_scalar, data, velocity_setpoints)
-            if positions is None:
-                raise ValueError("a geofence needs the drones' positions")
-            low, high = fence[0], fence[1]
-
-            def fenced() -> None:
-                limited = self.fence(positions(), velocity_setpoints, low, high)
-                self._apply_scalar(data, limited, (low, high))
-
-            return fenced
         args = self._kernel_args(data, velocity_setpoints, fence)
         if not self._gust_on:
             return functools.partial(self._kernel, *args)
@@ -512,15 +462,15 @@ class QuadrotorDynamics(DroneDynamics):
 
         return gusty
 
-    def _apply_compiled(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence) -> None:
-        """One call of the compiled cascade for every drone (and the geofence, if given)."""
+    def _apply_cascade(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence) -> None:
+        """One call of the cascade for every drone (and the geofence, if given)."""
         args = self._kernel_args(data, velocity_setpoints, fence)
         if self._gust_on:
             args[9:11] = self._next_noise()
         self._kernel(*args)
 
     def _kernel_args(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence) -> list:
-        """The compiled cascade's arguments, checked (the kernel does not check bounds)."""
+        """The cascade's arguments, checked (the compiled kernel does not check bounds)."""
         views = self._views
         if views is None or views[0] is not data:
             views = self._views = self._kernel_views(data)
@@ -566,8 +516,8 @@ class QuadrotorDynamics(DroneDynamics):
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if self.__dict__.get("_bound") and self.backend == "compiled":
-            self._kernel = cascade.kernel()
+        if self.__dict__.get("_bound"):
+            self._kernel = self._cascade()
 
     def _kernel_views(self, data: mujoco.MjData) -> tuple:
         """(data, qpos, qvel, ctrl, xfrc_applied) with a leading scene axis of 1: views of this
@@ -583,192 +533,3 @@ class QuadrotorDynamics(DroneDynamics):
         ):
             raise ValueError("this MjData is not of the model the quadrotor controller was bound to")
         return data, qpos[None], qvel[None], ctrl[None], xfrc[None]
-
-    def _apply_scalar(self, data: mujoco.MjData, velocity_setpoints: np.ndarray, fence=None) -> None:
-        """The reference path: the cascade in scalar Python, drone by drone (numpy's per-call
-        overhead, ~1 µs a call, would dominate a numpy version at a handful of drones).
-        ``fence`` = (low, high): the setpoints are already fenced; the rest of the law (the
-        guard, the floor band, the roll-and-pitch-first mixer) acts here."""
-        gains = self.params.gains
-        g = self.gravity
-        kv = gains.velocity_gain
-        tilt_limit = g * self._tan_tilt
-        az_limit = self._vertical_limit
-        k_att = -0.5 * gains.attitude_gain
-        rate_clip = gains.max_body_rate
-        k_rate = gains.rate_gain
-        drag_c = self.params.drag_coefficient
-        ki = gains.vertical_integral_gain
-        integral_limit = gains.max_vertical_integral
-        dt = self._timestep
-        qpos, qvel, ctrl, xfrc = data.qpos, data.qvel, data.ctrl, data.xfrc_applied
-        setpoints = velocity_setpoints.tolist()
-        fence_on = fence is not None
-        if fence_on:
-            (lox, loy, loz), (hix, hiy, hiz) = np.asarray(fence[0]).tolist(), np.asarray(fence[1]).tolist()
-            guard_x, guard_y, guard_z = self.guard_acceleration.tolist()
-            guard_lag = self.GUARD_LAG
-            band = self.FLOOR_BAND
-            floor_tan = math.tan(math.radians(self.FLOOR_TILT_DEG))
-            min_collective = self.MIN_COLLECTIVE
-        if self._gust_on:
-            self._advance_gusts()
-        for i in range(self._count):
-            qw, qx, qy, qz = qpos[self._qpos_adr[i] + 3 : self._qpos_adr[i] + 7].tolist()
-            vx, vy, vz, wx, wy, wz = qvel[self._qvel_adr[i] : self._qvel_adr[i] + 6].tolist()
-            n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            qw, qx, qy, qz = qw * n, qx * n, qy * n, qz * n
-            # Body→world rotation R.
-            r00 = 1 - 2 * (qy * qy + qz * qz)
-            r01 = 2 * (qx * qy - qw * qz)
-            r02 = 2 * (qx * qz + qw * qy)
-            r10 = 2 * (qx * qy + qw * qz)
-            r11 = 1 - 2 * (qx * qx + qz * qz)
-            r12 = 2 * (qy * qz - qw * qx)
-            r20 = 2 * (qx * qz - qw * qy)
-            r21 = 2 * (qy * qz + qw * qx)
-            r22 = 1 - 2 * (qx * qx + qy * qy)
-
-            # Linear drag on the body (external force at the COM, world frame).  The controller
-            # feeds forward the still-air part −c·v; the wind's c·w is a disturbance it
-            # does not know.
-            dx, dy, dz = -drag_c * vx, -drag_c * vy, -drag_c * vz
-            if self._wind_on:
-                ux, uy, uz = self.wind_at(i)
-                xfrc[self._body_list[i], 0:3] = (dx + drag_c * ux, dy + drag_c * uy, dz + drag_c * uz)
-            else:
-                xfrc[self._body_list[i], 0:3] = (dx, dy, dz)
-
-            # Velocity loop → desired acceleration, tilt-limited; thrust vector f.
-            sx, sy, sz = setpoints[i]
-            bx = by = bz = 0.0
-            height = band_height = self.FLOOR_BAND
-            tilt_cap = tilt_limit
-            if fence_on:
-                # The guard: brake where the measured velocity would carry the drone past the
-                # fence line (DroneDynamics.GUARD_LAG and guard_acceleration).
-                px, py, pz = qpos[self._qpos_adr[i] : self._qpos_adr[i] + 3].tolist()
-                bx = cascade._guard(px, vx, lox, hix, guard_x, tilt_limit, guard_lag)
-                by = cascade._guard(py, vy, loy, hiy, guard_y, tilt_limit, guard_lag)
-                bz = cascade._guard(pz, vz, loz, hiz, guard_z, az_limit, guard_lag)
-                height, band_height = pz - loz, band
-            # Vertical: P plus a clamped integral (autopilots carry one): while the attitude
-            # lags a hard horizontal reversal the collective loses lift, and a P loop alone
-            # let the drone sink 3.6 m over 60 steps of full back-and-forth commands.
-            integral = self._vertical_integral[i] + ki * (sz - vz) * dt
-            integral = min(max(integral, -integral_limit), integral_limit)
-            if bz != 0.0 and bz * integral < 0.0:
-                integral = 0.0  # the integral never pushes toward the face the guard brakes from
-            self._vertical_integral[i] = integral
-            ax, ay, az = kv * (sx - vx), kv * (sy - vy), kv * (sz - vz) + integral
-            if bz > 0.0:
-                az = max(az, bz)
-            elif bz < 0.0:
-                az = min(az, bz)
-            az = min(max(az, -az_limit), az_limit)
-            if height < band_height:
-                # The floor band: the desired tilt narrows toward FLOOR_TILT_DEG, whatever az is.
-                tan_tilt = floor_tan + (tilt_limit / g - floor_tan) * max(height, 0.0) / band_height
-                tilt_cap = min(tilt_limit, tan_tilt * (g + az))
-            ax, ay = cascade._tilt_limited(ax, ay, bx, by, tilt_cap)
-            m = self._mass_list[i]
-            fx, fy, fz = m * ax - dx, m * ay - dy, m * (az + g) - dz
-            # Thrust-vector limit, vertical first (binds on weak airframes only): past it the
-            # collective-first mixer has no torque left and the drone flips.
-            cap = self._thrust_cap[i]
-            if fx * fx + fy * fy + fz * fz > cap * cap:
-                if fz >= cap:
-                    fx, fy, fz = 0.0, 0.0, cap
-                else:
-                    shrink = math.sqrt(cap * cap - fz * fz) / math.hypot(fx, fy)
-                    fx, fy = fx * shrink, fy * shrink
-
-            # Collective thrust on the current body z; desired attitude with zero yaw:
-            # z_d = f/|f|, y_d = (z_d × e_x)/|·|, x_d = y_d × z_d.
-            thrust = fx * r02 + fy * r12 + fz * r22
-            n = 1.0 / math.sqrt(fx * fx + fy * fy + fz * fz)
-            zx, zy, zz = fx * n, fy * n, fz * n
-            n = 1.0 / math.sqrt(zz * zz + zy * zy)
-            yy, yz = zz * n, -zy * n
-            xx, xy, xz = yy * zz - yz * zy, yz * zx, -yy * zx
-
-            # Geometric attitude error e_R = ½ vee(R_dᵀR − RᵀR_d), with M = R_dᵀR.
-            m01 = xx * r01 + xy * r11 + xz * r21
-            m02 = xx * r02 + xy * r12 + xz * r22
-            m10 = yy * r10 + yz * r20
-            m12 = yy * r12 + yz * r22
-            m20 = zx * r00 + zy * r10 + zz * r20
-            m21 = zx * r01 + zy * r11 + zz * r21
-            px = min(max(k_att * (m21 - m12), -rate_clip), rate_clip)
-            py = min(max(k_att * (m02 - m20), -rate_clip), rate_clip)
-            pz = min(max(k_att * (m10 - m01), -rate_clip), rate_clip)
-
-            # Rate loop → torques τ = J·k_ω(ω_d − ω) + ω × Jω.
-            (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._inertia_list[i]
-            ex, ey, ez = k_rate * (px - wx), k_rate * (py - wy), k_rate * (pz - wz)
-            hx = j00 * wx + j01 * wy + j02 * wz
-            hy = j10 * wx + j11 * wy + j12 * wz
-            hz = j20 * wx + j21 * wy + j22 * wz
-            tx = j00 * ex + j01 * ey + j02 * ez + wy * hz - wz * hy
-            ty = j10 * ex + j11 * ey + j12 * ez + wz * hx - wx * hz
-            tz = j20 * ex + j21 * ey + j22 * ez + wx * hy - wy * hx
-
-            # Mixer: rotor thrusts = A⁻¹ (T, τ).  Where a rotor would leave its range the
-            # torque part is scaled down (collective thrust first, as autopilots desaturate):
-            # clipping each rotor alone drops the collective during hard manoeuvres, and the
-            # drone sank up to 2 m/s through its vertical setpoint.
-            # Under the fence roll and pitch come first and yaw gets what is left, and the
-            # collective rises (up to MIN_COLLECTIVE of the weight) until the roll and pitch
-            # torque fits: at a near-zero collective a swinging drone has no torque and tumbles.
-            low, high = self._range_list[i]
-            if fence_on:
-                floor_thrust = 0.0
-                for row, lo in zip(self._mixer_list[i], low):
-                    floor_thrust = max(floor_thrust, (lo - (row[1] * tx + row[2] * ty)) / row[0])
-                thrust = max(thrust, min(floor_thrust, min_collective * m * g))
-            scale = 1.0
-            parts = []
-            for row, lo, hi in zip(self._mixer_list[i], low, high):
-                base = min(max(row[0] * thrust, lo), hi)
-                torque = row[1] * tx + row[2] * ty
-                if not fence_on:
-                    torque += row[3] * tz
-                if base + scale * torque > hi:
-                    scale = (hi - base) / torque
-                elif base + scale * torque < lo:
-                    scale = (lo - base) / torque
-                parts.append((base, torque))
-            commands = [base + scale * torque for base, torque in parts]
-            if fence_on:
-                yaw_scale = 1.0
-                for row, lo, hi, command in zip(self._mixer_list[i], low, high, commands):
-                    torque = row[3] * tz
-                    if command + yaw_scale * torque > hi:
-                        yaw_scale = max((hi - command) / torque, 0.0)
-                    elif command + yaw_scale * torque < lo:
-                        yaw_scale = max((lo - command) / torque, 0.0)
-                commands = [c + yaw_scale * row[3] * tz for c, row in zip(commands, self._mixer_list[i])]
-            if self._lag_on:
-                # Each rotor's thrust follows its command with a first-order lag.
-                state = self._rotor_state[i]
-                alpha = self._lag_alpha
-                for k in range(4):
-                    state[k] += alpha * (commands[k] - state[k])
-                commands = list(state)
-            if self._ground_on:
-                # Extra thrust near the floor: an external wrench, since the actuators' ctrlrange
-                # would clip a scaled command.  Body frame, then rotated to the world.
-                height = qpos[self._qpos_adr[i] + 2]
-                fbx, fby, fbz, tbx, tby, tbz = self._ground_wrench(i, height, r20, r21, r22, commands)
-                body = self._body_list[i]
-                xfrc[body, 0:3] += (
-                    r00 * fbx + r01 * fby + r02 * fbz,
-                    r10 * fbx + r11 * fby + r12 * fbz,
-                    r20 * fbx + r21 * fby + r22 * fbz,
-                )
-                xfrc[body, 3:6] = (
-                    r00 * tbx + r01 * tby + r02 * tbz,
-                    r10 * tbx + r11 * tby + r12 * tbz,
-                    r20 * tbx + r21 * tby + r22 * tbz,
-                )
-            ctrl[self._actuator_list[i]] = commands
