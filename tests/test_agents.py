@@ -21,6 +21,8 @@ from uavfire.agents.ape2 import (
 from uavfire.env import FireTeamEnv
 
 TINY = {"net_arch": [16, 16]}
+NO_GEOMETRY = APE2Settings(energy_coef=0.0, heuristics=False, search=False)
+"""Settings a scorer without geometry can serve: no heuristic or search candidates."""
 
 
 def make_vec(num_sims: int = 2, **overrides) -> FireTeamVecEnv:
@@ -140,7 +142,7 @@ def make_model(env, **kwargs) -> APE2TD3:
 def test_ape2_executes_the_argmax_of_a_known_critic(monkeypatch):
     env = make_vec(num_sims=1)
     zero_reward = lambda obs, candidates: np.zeros(candidates.shape[:2])  # noqa: E731
-    model = make_model(env, candidate_scorer=zero_reward, ape2=APE2Settings(energy_coef=0.0))
+    model = make_model(env, candidate_scorer=zero_reward, ape2=NO_GEOMETRY)
     target = np.array([0.3, -0.5, 0.1], dtype=np.float32)
     model.critic = PreferenceCritic(target)
     recorder = Recorder()
@@ -149,7 +151,7 @@ def test_ape2_executes_the_argmax_of_a_known_critic(monkeypatch):
     model.num_timesteps = 10
     action, buffer_action = model._sample_action(0, None, env.num_envs)
     (candidates,) = recorder.calls
-    # a scorer without geometry: no fire heuristics and no search candidates
+    # a scorer without geometry, heuristics and search off: neither kind of candidate
     assert candidates.shape == (2, APE2Settings().num_candidates - NUM_HEURISTICS - NUM_SEARCH, 3)
     best = candidates[np.arange(2), np.argmin(((candidates - target) ** 2).sum(axis=2), axis=1)]
     np.testing.assert_allclose(action, best, atol=1e-6)
@@ -162,7 +164,7 @@ def test_ape2_adds_the_immediate_reward_and_energy_terms(monkeypatch):
     env = make_vec(num_sims=1)
     target = np.array([0.9, 0.0, 0.0])
     prefer_target = lambda obs, cand: -10.0 * ((cand - target) ** 2).sum(axis=2)  # noqa: E731
-    model = make_model(env, candidate_scorer=prefer_target, ape2=APE2Settings(energy_coef=0.0))
+    model = make_model(env, candidate_scorer=prefer_target, ape2=NO_GEOMETRY)
     model.critic = PreferenceCritic([-0.9, 0.0, 0.0])  # the critic pulls the other way, 10× weaker
     recorder = Recorder()
     monkeypatch.setattr(ape2_module, "build_candidates", recorder)
@@ -173,13 +175,26 @@ def test_ape2_adds_the_immediate_reward_and_energy_terms(monkeypatch):
     scores = prefer_target(None, candidates) - ((candidates - np.array([-0.9, 0, 0])) ** 2).sum(axis=2)
     np.testing.assert_allclose(action, candidates[np.arange(2), np.argmax(scores, axis=1)], atol=1e-6)
     # A large energy weight pins the choice to the candidate nearest the previous action.
-    model.ape2 = APE2Settings(energy_coef=1e6)
+    model.ape2 = APE2Settings(energy_coef=1e6, heuristics=False, search=False)
     model._previous_actions = np.array([[0.2, 0.2, 0.2]] * 2, dtype=np.float32)
     recorder.calls.clear()
     action, _ = model._sample_action(0, None, env.num_envs)
     (candidates,) = recorder.calls
     nearest = np.argmin(((candidates - 0.2) ** 2).sum(axis=2), axis=1)
     np.testing.assert_allclose(action, candidates[np.arange(2), nearest], atol=1e-6)
+
+
+def test_a_scorer_without_geometry_is_refused_where_heuristics_or_search_are_on():
+    env = make_vec(num_sims=1)
+    zero_reward = lambda obs, candidates: np.zeros(candidates.shape[:2])  # noqa: E731
+    model = make_model(env, candidate_scorer=zero_reward, ape2=APE2Settings(heuristics=False))
+    model._last_obs = env.reset()
+    model.num_timesteps = 10
+    with pytest.raises(ValueError, match="need the fire geometry"):
+        model._sample_action(0, None, env.num_envs)  # search is on
+    model.geometry = env.reward_predictor  # given: the search candidates are built
+    action, _ = model._sample_action(0, None, env.num_envs)
+    assert action.shape == (2, 3)
 
 
 def test_ape2_replay_buffer_stores_the_executed_actions():
@@ -242,7 +257,7 @@ def test_policy_predict_with_ape2_selection_uses_the_critic():
     model.policy.critic = PreferenceCritic([-0.7, 0.7, 0.0])
     predictor = FireTeamEnv(6, seed=0).reward_predictor
     model.policy.candidate_scorer = candidate_predictor(lambda o, a: np.zeros(len(o)))
-    model.policy.candidate_scorer.geometry = predictor
+    model.policy.geometry = predictor
     obs = env.reset()
     model.policy.selection = "actor"
     actor_action, _ = model.predict(obs, deterministic=True)

@@ -20,9 +20,11 @@ run by the lean update of ``uavfire.agents.lean_td3`` (``lean=False``: SB3's own
 The immediate-reward predictor is a candidate scorer
 ``(observations (B, D), candidates (B, C, 3)) → (B, C)``; ``FireTeamVecEnv`` provides one
 (``predict_immediate_reward``) and :func:`candidate_predictor` adapts a per-row predictor
-such as ``FireTeamEnv.reward_predictor``.  The heuristics read the fire geometry
-(arena size, fire radius, box half-extent, optimal distance, safety margin) from the
-predictor object, so the agent never reaches into a simulator.
+such as ``FireTeamEnv.reward_predictor``.  The heuristic and search candidates read the fire
+geometry (arena size, fire radius, box half-extent, optimal distance, safety margin) from a
+``geometry`` object given beside the scorer (an ``ImmediateRewardPredictor``), so the agent
+never reaches into a simulator; without one, settings that ask for those candidates are an
+error.
 """
 
 from __future__ import annotations
@@ -116,7 +118,6 @@ def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray
         flat = predictor(np.repeat(observations, count, axis=0), candidates.reshape(-1, 3))
         return np.asarray(flat, dtype=np.float64).reshape(-1, count)
 
-    score.geometry = predictor  # type: ignore[attr-defined]
     return score
 
 
@@ -241,13 +242,15 @@ class APE2Policy(TD3Policy):
     ``selection="actor"`` (default) is stock TD3.  ``selection="ape2"`` scores the
     actor's action and the heuristics (and, when not deterministic, the noisy copies)
     with ``candidate_scorer`` and the critics; the energy term is left out (no previous
-    action at evaluation).  Set ``selection`` and ``candidate_scorer`` as attributes.
+    action at evaluation).  Set ``selection``, ``candidate_scorer`` and ``geometry`` (what the
+    heuristic and search candidates read) as attributes.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.selection = "actor"
         self.candidate_scorer: CandidateScorer | None = None
+        self.geometry: Any = None
         self.ape2_settings = APE2Settings()
         self.eval_rng = np.random.default_rng(0)
         self.family_counts = np.zeros(len(FAMILIES), dtype=np.int64)
@@ -268,6 +271,7 @@ class APE2Policy(TD3Policy):
             self.ape2_settings,
             None if deterministic else self.eval_rng,
             self.candidate_scorer,
+            self.geometry,
             None,
         )
         self.family_counts += np.bincount(families, minlength=len(FAMILIES))
@@ -282,11 +286,18 @@ def choose_candidates(
     settings: APE2Settings,
     rng: np.random.Generator | None,
     candidate_scorer: CandidateScorer | None,
+    geometry: Any | None,
     previous: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The argmax candidate per row (B, 3), in [−1, 1], and its family (B,) (an index into
-    :data:`FAMILIES`)."""
-    geometry = getattr(candidate_scorer, "geometry", None)
+    :data:`FAMILIES`).  ``geometry`` (an ``ImmediateRewardPredictor``) is what the heuristic
+    and search candidates read; settings that ask for either need it (``ValueError``)."""
+    if geometry is None and (settings.heuristics or settings.search):
+        raise ValueError(
+            "APE2's heuristic and search candidates need the fire geometry (an "
+            "ImmediateRewardPredictor); give one beside the candidate scorer, or turn heuristics "
+            "and search off"
+        )
     candidates, valid = build_candidates(actor_actions, obs_np, settings, rng, geometry)
     immediate = candidate_scorer(obs_np, candidates) if candidate_scorer is not None else None
     scores = score_candidates(
@@ -312,6 +323,9 @@ class APE2TD3(TD3):
 
     :param candidate_scorer: candidate scorer ``(obs (B, D), cand (B, C, 3)) → (B, C)``;
         default: the env's ``predict_immediate_reward`` when it has one.
+    :param geometry: what the heuristic and search candidates read (an
+        ``ImmediateRewardPredictor``); default, with the env's scorer, the env's
+        ``reward_predictor``.  Settings with heuristics or search need one.
     :param ape2: candidate settings (:class:`APE2Settings`).
     :param exploration: "ape2" or "gaussian".
     :param ape2_seed: seed of the noise generator of the candidates; default ``seed + 1``
@@ -345,6 +359,7 @@ class APE2TD3(TD3):
         env: Any,
         *args: Any,
         candidate_scorer: CandidateScorer | None = None,
+        geometry: Any | None = None,
         ape2: APE2Settings | None = None,
         exploration: str = "ape2",
         ape2_seed: int | None = None,
@@ -382,6 +397,7 @@ class APE2TD3(TD3):
         self.family_counts: np.ndarray | None = None
         """(rows, 5) executed actions per candidate family in each row's current episode."""
         self.candidate_scorer = candidate_scorer
+        self.geometry = geometry
         self._previous_actions: np.ndarray | None = None
         self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
         self.lean = bool(lean)
@@ -396,21 +412,24 @@ class APE2TD3(TD3):
 
     def _attach_predictor(self, env: Any) -> None:
         if self.candidate_scorer is None and env is not None and hasattr(env, "predict_immediate_reward"):
-            scorer = env.predict_immediate_reward
-            self.candidate_scorer = _with_geometry(scorer, env.reward_predictor)
+            self.candidate_scorer = env.predict_immediate_reward
+            self.geometry = env.reward_predictor
         if isinstance(self.policy, APE2Policy):
             self.policy.candidate_scorer = self.candidate_scorer
+            self.policy.geometry = self.geometry
             self.policy.ape2_settings = self.ape2
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
         self.candidate_scorer = None
+        self.geometry = None
         self._attach_predictor(env)
 
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
             "candidate_scorer",
+            "geometry",
             "_previous_actions",
             "ape2_rng",
             "_lean_update",
@@ -443,6 +462,7 @@ class APE2TD3(TD3):
                 self.ape2,
                 self.ape2_rng,
                 self.candidate_scorer,
+                self.geometry,
                 previous,
             )
             chosen = chosen.astype(np.float32)
@@ -547,11 +567,3 @@ class APE2TD3(TD3):
         }
         self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
         return out
-
-
-def _with_geometry(scorer: CandidateScorer, geometry: Any) -> CandidateScorer:
-    def score(observations: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        return scorer(observations, candidates)
-
-    score.geometry = geometry  # type: ignore[attr-defined]
-    return score

@@ -68,6 +68,7 @@ def team_policy(
         policy.selection = "actor"
         if selection != "actor":
             policy.candidate_scorer = candidate_predictor(probe.reward_predictor)
+            policy.geometry = probe.reward_predictor
             policy.selection = "ape2"
             policy.ape2_settings = model.ape2
             if selection == "ape2-paper":
