@@ -1,16 +1,50 @@
 """Arguments that several subcommands share: which policy flies (a saved model, a baseline,
-or the untrained network of a recipe)."""
+or the untrained network of a recipe), and the ``TrainConfig`` fields that ``uavfire train``
+and ``uavfire sweep`` both take as flags."""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 from uavfire.agents.policy import SELECTIONS
 from uavfire.baselines import BASELINES, UNTRAINED
 from uavfire.errors import UserError
+from uavfire.models.config import DEVICES, TrainConfig
+
+TRAIN_FLAGS: dict[str, str] = {
+    "scenario": "scenario 1..7",
+    "episodes": "training episodes",
+    "episodes_per_level": "episodes per curriculum level",
+    "max_steps": "episode step limit",
+    "learning_starts": "random warm-up transitions",
+    "seed": "seed",
+    "device": "torch device",
+    "num_envs": "simulators stepped together",
+    "checkpoint_every": "episodes between checkpoints",
+}
+"""``TrainConfig`` fields a command may take as flags (``--max-steps`` for ``max_steps``), and
+what each sets; the help adds the field's default."""
+
+
+def add_train_flags(
+    parser: argparse.ArgumentParser, fields: Iterable[str], notes: Mapping[str, str] | None = None
+) -> None:
+    """A flag for each of ``fields`` (:data:`TRAIN_FLAGS`), unset by default (the config then
+    decides); its help is what it sets, ``notes``' words for it, and ``TrainConfig``'s default."""
+    defaults = {field.name: field.default for field in dataclasses.fields(TrainConfig)}
+    for name in fields:
+        kind: dict[str, Any] = {"choices": DEVICES} if name == "device" else {"type": int}
+        text = f"{TRAIN_FLAGS[name]}{(notes or {}).get(name, '')} (default {defaults[name]})"
+        parser.add_argument("--" + name.replace("_", "-"), default=None, help=text, **kind)
+
+
+def train_flag_values(args: argparse.Namespace, fields: Iterable[str]) -> dict[str, Any]:
+    """The ``TrainConfig`` fields among ``fields`` whose flags were given, with their values."""
+    return {name: getattr(args, name) for name in fields if getattr(args, name) is not None}
 
 
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:

@@ -18,15 +18,13 @@ import signal
 from pathlib import Path
 from typing import Any
 
+from uavfire.cli.common import add_train_flags, train_flag_values
 from uavfire.errors import Interrupted, UserError
 from uavfire.outputs import check_fresh_folder, out_folder_argument
 
-TRAIN_FLAGS = {  # flag attribute → TrainConfig field
-    "episodes": "episodes",
-    "episodes_per_level": "episodes_per_level",
-    "max_steps": "max_steps",
-    "learning_starts": "learning_starts",
-}
+TRAIN_FIELDS = ("episodes", "episodes_per_level", "max_steps", "learning_starts")
+"""The ``TrainConfig`` fields ``uavfire sweep`` takes as flags, for every trial
+(``uavfire.cli.common.TRAIN_FLAGS``)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,12 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--configs",
         help="baseline, all (the paper's 11) or names such as baseline,no_discovery (default baseline)",
     )
-    parser.add_argument("--episodes", type=int, help="training episodes per trial (default 1000)")
-    parser.add_argument("--episodes-per-level", type=int, help="episodes per curriculum level (default 200)")
-    parser.add_argument(
-        "--max-steps", type=int, help="episode step limit, training and evaluation (default 300)"
+    add_train_flags(
+        parser, TRAIN_FIELDS, notes={"episodes": " per trial", "max_steps": ", training and evaluation"}
     )
-    parser.add_argument("--learning-starts", type=int, help="random warm-up transitions (default 20000)")
     parser.add_argument("--eval-episodes", type=int, help="evaluation episodes per trial (default 500)")
     parser.add_argument("--eval-seed", type=int, help="evaluation episode k uses seed S + k (default 1000)")
     parser.add_argument(
@@ -83,12 +78,7 @@ def resolve(args: argparse.Namespace):
         value = getattr(args, flag)
         if value is not None:
             data[flag] = value
-    train = dict(data.get("train") or {})
-    for flag, name in TRAIN_FLAGS.items():
-        value = getattr(args, flag)
-        if value is not None:
-            train[name] = value
-    data["train"] = train
+    data["train"] = {**(data.get("train") or {}), **train_flag_values(args, TRAIN_FIELDS)}
     if args.no_baselines:
         data["baselines"] = []
     if args.num_cpus is not None and args.num_cpus < 1:

@@ -16,25 +16,30 @@ import time
 from pathlib import Path
 from typing import Any
 
+from uavfire.cli.common import add_train_flags, train_flag_values
 from uavfire.errors import UserError
-from uavfire.models.config import DEVICES, TrainConfig, from_mapping, load_yaml
+from uavfire.models.config import TrainConfig, from_mapping, load_yaml
 from uavfire.observation import LAST_CURRICULUM_LEVEL
 from uavfire.outputs import check_fresh_folder, check_output_dir, out_folder_argument
 from uavfire.training.checkpoints import RunLock, latest_checkpoint
 from uavfire.training.trainer import Trainer, log
 
+FLAGS = (
+    "scenario",
+    "episodes",
+    "episodes_per_level",
+    "max_steps",
+    "learning_starts",
+    "seed",
+    "device",
+    "num_envs",
+    "checkpoint_every",
+)
+"""The ``TrainConfig`` fields ``uavfire train`` takes as flags (``uavfire.cli.common.TRAIN_FLAGS``)."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", type=int, default=None, help="scenario 1..7 (default 5)")
-    parser.add_argument("--episodes", type=int, default=None, help="training episodes (default 1000)")
-    parser.add_argument(
-        "--episodes-per-level", type=int, default=None, help="episodes per curriculum level (default 200)"
-    )
-    parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default 300)")
-    parser.add_argument(
-        "--learning-starts", type=int, default=None, help="random warm-up transitions (default 20000)"
-    )
-    parser.add_argument("--seed", type=int, default=None, help="seed (default 0)")
+    add_train_flags(parser, FLAGS[:6])
     parser.add_argument(
         "--out",
         type=out_folder_argument,
@@ -43,30 +48,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--config", type=Path, default=None, help="YAML file of TrainConfig overrides")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    parser.add_argument("--device", choices=DEVICES, default=None, help="torch device (default auto)")
-    parser.add_argument("--num-envs", type=int, default=None, help="simulators stepped together (default 1)")
+    add_train_flags(parser, FLAGS[6:8])
     parser.add_argument("--no-ape2", action="store_true", help="plain TD3 with Gaussian exploration noise")
     parser.add_argument("--no-video", action="store_true", help="skip the final video")
-    parser.add_argument(
-        "--checkpoint-every", type=int, default=None, help="episodes between checkpoints (default 50)"
-    )
+    add_train_flags(parser, FLAGS[8:])
 
 
 def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    names = {
-        "scenario": "scenario",
-        "episodes": "episodes",
-        "episodes_per_level": "episodes_per_level",
-        "max_steps": "max_steps",
-        "learning_starts": "learning_starts",
-        "seed": "seed",
-        "device": "device",
-        "num_envs": "num_envs",
-        "checkpoint_every": "checkpoint_every",
-    }
-    overrides = {
-        field: getattr(args, attr) for attr, field in names.items() if getattr(args, attr) is not None
-    }
+    overrides = train_flag_values(args, FLAGS)
     if args.no_ape2:  # plain TD3: no APE2 choice to distil or label with
         overrides.update(ape2=False, actor_distill=0.0, actor_episode_share=0.0)
     if args.no_video:
