@@ -28,6 +28,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -204,8 +205,25 @@ def trained_hashes(out: dict, work: Path) -> Path:
     digest = Digest()
     digest.data(rows)
     out["trained/metrics"] = digest.hex()
-    out["trained/validation"] = hashlib.sha256((run / "validation.csv").read_bytes()).hexdigest()[:16]
-    out["trained/best"] = hashlib.sha256((run / "models" / "best.json").read_bytes()).hexdigest()[:16]
+    # A model file's sha256 differs from run to run (SB3's data entry holds its start time and
+    # memory addresses): the tables are hashed without it, the files by their other entries.
+    with open(run / "validation.csv", newline="") as handle:
+        rows = [{k: v for k, v in row.items() if k != "sha256"} for row in csv.DictReader(handle)]
+    digest = Digest()
+    digest.data(rows)
+    out["trained/validation"] = digest.hex()
+    record = json.loads((run / "models" / "best.json").read_text())
+    record["validation"].pop("sha256")
+    digest = Digest()
+    digest.data(record)
+    out["trained/best"] = digest.hex()
+    for path in sorted((run / "models").glob("*.zip")):
+        digest = Digest()
+        with zipfile.ZipFile(path) as archive:
+            for name in sorted(n for n in archive.namelist() if n != "data"):
+                digest.data(name)
+                digest.hash.update(archive.read(name))
+        out[f"trained/models/{path.name}"] = digest.hex()
     out["trained/figures"] = " ".join(sorted(p.name for p in (run / "figures").glob("*.png")))
     best = run / "models" / "best.zip"
     for selection in (None, "actor"):

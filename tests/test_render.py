@@ -14,6 +14,7 @@ import pytest
 from uavfire import glbackend, rendering
 from uavfire.cli import main
 from uavfire.glbackend import BACKENDS, default_backend, library_missing
+from uavfire.rendering import RenderOptions
 from uavfire.viz import video
 
 SMALL = {"width": 160, "height": 120}
@@ -41,7 +42,7 @@ def test_mp4_reads_back_with_frame_count_and_size(tmp_path):
         steps=9,
         fps=10,
         env_overrides={"crash_probability": 0.0},
-        **SMALL,
+        options=RenderOptions(**SMALL),
     )
     frames = iio.imread(path)
     assert frames.shape == (10, 120, 160, 3)  # the reset frame and one per step
@@ -51,7 +52,7 @@ def test_mp4_reads_back_with_frame_count_and_size(tmp_path):
 
 def test_episodes_follow_each_other(tmp_path):
     path = video.record_episodes(
-        6, towards_centre, tmp_path / "two.mp4", episodes=2, steps=2, width=96, height=64
+        6, towards_centre, tmp_path / "two.mp4", episodes=2, steps=2, options=RenderOptions(96, 64)
     )
     assert iio.imread(path).shape == (6, 64, 96, 3)
 
@@ -113,7 +114,9 @@ def test_overlay_names_scenario_step_and_progress(make_env):
 
 def test_bad_sizes_and_cameras_are_errors(tmp_path, make_env):
     with pytest.raises(ValueError, match="even"):
-        video.record_episodes(1, towards_centre, tmp_path / "odd.mp4", steps=1, width=161, height=120)
+        video.record_episodes(
+            1, towards_centre, tmp_path / "odd.mp4", steps=1, options=RenderOptions(161, 120)
+        )
     env = make_env(1)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="unknown camera"):
@@ -151,7 +154,7 @@ def test_cli_render_and_its_errors(tmp_path, capsys):
 def test_scenario_pictures_and_sheet(tmp_path):
     from uavfire.viz.scenario_figures import SHEET_NAME, write_scenario_figures
 
-    paths = write_scenario_figures(tmp_path, [1, 6], width=160, height=120, antialias=False)
+    paths = write_scenario_figures(tmp_path, [1, 6], options=RenderOptions(160, 120))
     assert [p.name for p in paths] == ["scenario_1.png", "scenario_6.png", SHEET_NAME]
     for path in paths[:2]:
         picture = iio.imread(path)
@@ -235,7 +238,7 @@ def test_checkpoint_renders(tmp_path):
     policy = load_team_policy(tmp_path / "model", scenario=1, trust_pickle=True)  # the .zip found
     actions = policy(np.zeros((2, 58), np.float32))
     assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1.0)
-    path = video.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, width=64, height=48)
+    path = video.record_episodes(1, policy, tmp_path / "ckpt.mp4", steps=2, options=RenderOptions(64, 48))
     assert iio.imread(path).shape == (3, 48, 64, 3)
     with pytest.raises(ValueError, match="cannot read model"):
         (tmp_path / "broken.zip").write_bytes(b"not a zip")

@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from uavfire.cli import main
+from uavfire.rendering import RenderOptions
 from uavfire.training.checkpoints import RunLock, latest_checkpoint
 
 TINY = {"net_arch": [8, 8], "batch_size": 16, "buffer_size": 3000, "checkpoint_every": 100}
@@ -353,7 +354,7 @@ def test_render_fills_its_steps_with_the_next_episode_and_says_why(tmp_path: Pat
 
     from uavfire.viz import video
 
-    small = {"width": 64, "height": 48, "env_overrides": {"crash_probability": 0.0}}
+    small = {"options": RenderOptions(64, 48), "env_overrides": {"crash_probability": 0.0}}
     caplog.set_level("INFO", logger="uavfire.viz.video")
     path = video.record_episodes(6, _into_the_fire, tmp_path / "on.mp4", steps=14, **small)
     ends = [r.getMessage() for r in caplog.records if "ended: crash (fire) at step" in r.getMessage()]
@@ -381,7 +382,7 @@ def test_render_says_when_the_step_limit_ends_an_episode(tmp_path: Path, caplog)
     hover = lambda obs: np.zeros((len(obs), 3), dtype=np.float32)  # noqa: E731
     overrides = {"max_steps": 3, "crash_probability": 0.0}
     path = video.record_episodes(
-        1, hover, tmp_path / "v.mp4", steps=5, width=64, height=48, env_overrides=overrides
+        1, hover, tmp_path / "v.mp4", steps=5, options=RenderOptions(64, 48), env_overrides=overrides
     )
     assert len(iio.imread(path)) == 5 + 2
     messages = [r.getMessage() for r in caplog.records]

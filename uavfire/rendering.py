@@ -38,7 +38,7 @@ from uavfire.scene import TEAM_COLOURS
 if TYPE_CHECKING:
     from uavfire.scene import ArenaPhysics
 
-__all__ = ["GLBackendError", "Overlay", "SceneRenderer", "draw_overlay", "resolve_camera"]
+__all__ = ["GLBackendError", "Overlay", "RenderOptions", "SceneRenderer", "draw_overlay", "resolve_camera"]
 
 CAMERA_ALIASES = {"chase": "drone_0/chase"}
 """Short camera names of the CLI → camera names in the model."""
@@ -107,6 +107,29 @@ def draw_overlay(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- renderer
+@dataclass(frozen=True)
+class RenderOptions:
+    """How a command draws its frames (a video's, a figure's): their size, the camera, and the
+    two effects that cost time."""
+
+    width: int = 640
+    """Pixels (at most the model's off-screen buffer, 1920 × 1080)."""
+    height: int = 480
+    camera: str = "overview"
+    """"overview", "top", "chase" or a model camera name (:func:`resolve_camera`)."""
+    shadows: bool = False
+    """Cast shadows from the sun (slower, above all in software rendering)."""
+    antialias: bool = False
+    """4x multisampling: smooth edges, about 4x slower in software rendering."""
+
+    def renderer(self, physics: ArenaPhysics) -> SceneRenderer:
+        """A :class:`SceneRenderer` of ``physics`` drawing at these options' size and effects
+        (the camera is given per frame)."""
+        return SceneRenderer(
+            physics, width=self.width, height=self.height, shadows=self.shadows, antialias=self.antialias
+        )
+
+
 def resolve_camera(model: mujoco.MjModel, camera: str) -> str:
     """The model camera for ``camera`` ("overview", "top", "chase" or a model camera name)."""
     name = CAMERA_ALIASES.get(camera, camera)

@@ -20,6 +20,8 @@ from pathlib import Path
 
 from uavfire.baselines import UNTRAINED
 from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
+from uavfire.rendering import RenderOptions
+from uavfire.viz.video import FRAMES
 
 log = logging.getLogger(__name__)
 
@@ -43,14 +45,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k (default 0)")
     parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
-    parser.add_argument("--width", type=int, default=640, help="frame width in pixels, even (default 640)")
-    parser.add_argument("--height", type=int, default=480, help="frame height in pixels, even (default 480)")
+    parser.add_argument(
+        "--width",
+        type=int,
+        default=FRAMES.width,
+        help=f"frame width in pixels, even (default {FRAMES.width})",
+    )
+    parser.add_argument(
+        "--height",
+        type=int,
+        default=FRAMES.height,
+        help=f"frame height in pixels, even (default {FRAMES.height})",
+    )
     parser.add_argument("--fps", type=int, default=10, help="frames per second of the video (default 10)")
     parser.add_argument(
         "--camera",
-        default="overview",
+        default=FRAMES.camera,
         help=f"one of {', '.join(CAMERAS)} (chase follows drone 0), or a model camera such as "
-        "drone_1/chase (default overview)",
+        f"drone_1/chase (default {FRAMES.camera})",
     )
     parser.add_argument("--shadows", action="store_true", help="cast shadows (slower on a CPU)")
 
@@ -134,12 +146,9 @@ def _record(args: argparse.Namespace, policy, env_overrides: dict) -> Path:
         episodes=args.episodes,
         steps=args.steps,
         seed=args.seed,
-        width=args.width,
-        height=args.height,
         fps=args.fps,
-        camera=args.camera,
+        options=RenderOptions(width=args.width, height=args.height, camera=args.camera, shadows=args.shadows),
         num_drones=args.num_drones,
-        shadows=args.shadows,
         env_overrides=env_overrides or None,
         stop_at_episode_end=args.stop_at_episode_end,
     )

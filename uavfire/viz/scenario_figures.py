@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from uavfire.rendering import RenderOptions
+
 log = logging.getLogger(__name__)
 
 SHEET_NAME = "scenarios.png"
@@ -25,6 +27,8 @@ FRONT_SCENARIO = 7
 FRONT_STEPS = (0, 60, 120, 180, 240, 300)
 SHEET_LAYOUT = (2, 3)  # rows, columns: the paper's six
 MAX_SHEET_LAYOUT = (2, 4)  # the widest sheet: seven or eight scenarios
+PICTURE = RenderOptions(width=800, height=600, antialias=True)
+"""How a scenario's picture is drawn by default."""
 
 
 def sheet_layout(count: int) -> tuple[int, int]:
@@ -37,35 +41,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenarios", type=int, nargs="+", default=None, help="which scenarios (default: all seven)"
     )
-    parser.add_argument("--width", type=int, default=800, help="picture width in pixels (default 800)")
-    parser.add_argument("--height", type=int, default=600, help="picture height in pixels (default 600)")
+    parser.add_argument(
+        "--width", type=int, default=PICTURE.width, help=f"picture width in pixels (default {PICTURE.width})"
+    )
+    parser.add_argument(
+        "--height",
+        type=int,
+        default=PICTURE.height,
+        help=f"picture height in pixels (default {PICTURE.height})",
+    )
     parser.add_argument("--seed", type=int, default=0, help="reset seed: spawn jitter, random fires")
-    parser.add_argument("--camera", default="overview", help="overview, top or chase (default overview)")
+    parser.add_argument(
+        "--camera", default=PICTURE.camera, help=f"overview, top or chase (default {PICTURE.camera})"
+    )
     parser.add_argument("--num-drones", type=int, default=2, help="drones in the team (default 2)")
     parser.add_argument("--shadows", action="store_true", help="cast shadows (slower on a CPU)")
     parser.add_argument("--no-antialias", action="store_true", help="skip 4x multisampling (faster)")
 
 
 def render_scenario(
-    scenario: int,
-    *,
-    width: int = 800,
-    height: int = 600,
-    seed: int = 0,
-    camera: str = "overview",
-    num_drones: int = 2,
-    shadows: bool = False,
-    antialias: bool = True,
+    scenario: int, *, options: RenderOptions = PICTURE, seed: int = 0, num_drones: int = 2
 ) -> np.ndarray:
-    """One scenario at reset as an (height, width, 3) uint8 picture, without overlay."""
+    """One scenario at reset as an (height, width, 3) uint8 picture drawn with ``options``,
+    without overlay."""
     from uavfire.env import FireTeamEnv
-    from uavfire.rendering import SceneRenderer
 
     env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed)
     env.reset(seed=seed)
-    renderer = SceneRenderer(env.physics, width=width, height=height, shadows=shadows, antialias=antialias)
+    renderer = options.renderer(env.physics)
     try:
-        return renderer.render(camera, replace(env.overlay(), lines=()))
+        return renderer.render(options.camera, replace(env.overlay(), lines=()))
     finally:
         renderer.close()
         env.close()
@@ -113,13 +118,9 @@ def write_scenario_figures(
     out_dir: Path,
     scenarios: Sequence[int] | None = None,
     *,
-    width: int = 800,
-    height: int = 600,
+    options: RenderOptions = PICTURE,
     seed: int = 0,
-    camera: str = "overview",
     num_drones: int = 2,
-    shadows: bool = False,
-    antialias: bool = True,
 ) -> list[Path]:
     """``scenario_<n>.png`` for each scenario and the sheet ``scenarios.png``; returns the paths
     (pictures first, the sheet last)."""
@@ -130,17 +131,7 @@ def write_scenario_figures(
     scenarios = list(SCENARIOS) if scenarios is None else list(scenarios)
     out_dir = Path(out_dir)
     pictures = [  # all rendered before the folder is made: a bad camera name leaves nothing
-        render_scenario(
-            scenario,
-            width=width,
-            height=height,
-            seed=seed,
-            camera=camera,
-            num_drones=num_drones,
-            shadows=shadows,
-            antialias=antialias,
-        )
-        for scenario in scenarios
+        render_scenario(scenario, options=options, seed=seed, num_drones=num_drones) for scenario in scenarios
     ]
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -255,17 +246,10 @@ def run(args: argparse.Namespace) -> int:
 
     check_arguments(args)
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
+    options = RenderOptions(args.width, args.height, args.camera, args.shadows, not args.no_antialias)
     try:
         write_scenario_figures(
-            args.out,
-            args.scenarios,
-            width=args.width,
-            height=args.height,
-            seed=args.seed,
-            camera=args.camera,
-            num_drones=args.num_drones,
-            shadows=args.shadows,
-            antialias=not args.no_antialias,
+            args.out, args.scenarios, options=options, seed=args.seed, num_drones=args.num_drones
         )
     except GLBackendError as error:
         from uavfire.errors import UserError

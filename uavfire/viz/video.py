@@ -19,12 +19,14 @@ from typing import Any
 import numpy as np
 
 from uavfire.outputs import check_output_file, make_parent
-from uavfire.rendering import SceneRenderer, resolve_camera
+from uavfire.rendering import RenderOptions, resolve_camera
 
 log = logging.getLogger(__name__)
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """obs (N, D) float32 → actions (N, 3) in [-1, 1]."""
+FRAMES = RenderOptions()
+"""A video's frames unless told otherwise: 640 × 480, the overview camera, no shadows."""
 
 
 def make_policy(
@@ -66,13 +68,10 @@ def record_episodes(
     episodes: int = 1,
     steps: int = 300,
     seed: int = 0,
-    width: int = 640,
-    height: int = 480,
     fps: int = 10,
-    camera: str = "overview",
+    options: RenderOptions = FRAMES,
     env_overrides: dict[str, Any] | None = None,
     num_drones: int = 2,
-    shadows: bool = False,
     stop_at_episode_end: bool = False,
 ) -> Path:
     """Render ``episodes`` takes of ``steps`` control steps each of ``policy`` in ``scenario``
@@ -82,13 +81,14 @@ def record_episodes(
     control step.  An episode that ends before its take has ``steps`` steps (a crash, or the
     env's ``max_steps``) is logged with its reason and step, and the next episode continues
     the take; ``stop_at_episode_end`` ends the take there instead.  The ``k``-th episode
-    (counting from 0 over the whole video) is reset with seed ``seed + k``.  Width and height
-    must be even (yuv420p).  Returns the path.
+    (counting from 0 over the whole video) is reset with seed ``seed + k``.  ``options``: the
+    frames' size (width and height even, for yuv420p), camera and effects.  Returns the path.
     """
     import imageio.v2 as imageio
 
     from uavfire.env import FireTeamEnv
 
+    width, height = options.width, options.height
     if episodes < 1 or steps < 0:
         raise ValueError(f"episodes must be >= 1 and steps >= 0, got {episodes} and {steps}")
     if width % 2 or height % 2:
@@ -97,8 +97,8 @@ def record_episodes(
         raise ValueError(f"fps must be >= 1, got {fps}")
     out_path = make_parent(check_output_file(out_path, "video"))
     env = FireTeamEnv(scenario, num_drones=num_drones, seed=seed, **(env_overrides or {}))
-    renderer = SceneRenderer(env.physics, width=width, height=height, shadows=shadows)
-    camera = resolve_camera(env.physics.model, camera)
+    renderer = options.renderer(env.physics)
+    camera = resolve_camera(env.physics.model, options.camera)
     writer = imageio.get_writer(
         str(out_path),
         fps=fps,
