@@ -149,6 +149,27 @@ def test_figures_command_redraws_a_run(tiny_run: Path, capsys):
     assert len(list((tiny_run / "figures").glob("*.png"))) == 4
 
 
+def test_a_model_file_is_read_once_and_its_networks_built_without_a_simulator(tiny_run: Path, monkeypatch):
+    import uavfire.models.files as files
+    from uavfire.evaluation import checkpoint_policy
+
+    reads = []
+    read_metadata = files._read_metadata
+    monkeypatch.setattr(files, "_read_metadata", lambda path: reads.append(path) or read_metadata(path))
+
+    def no_simulator(*args, **kwargs):
+        raise AssertionError("a simulator was built for the networks")
+
+    monkeypatch.setattr(files, "make_vec_env", no_simulator)
+    model = files.ModelFile.read(latest_checkpoint(tiny_run) / "model.zip")
+    assert model.config.scenario == 6 and model.spec is not None
+    assert model.env_overrides == {"observe_velocity": True, "crash_probability": 0.0}
+    factory, overrides = checkpoint_policy(model.path, 6, max_steps=15)
+    assert len(reads) == 2  # ModelFile.read above, and once for the policy
+    assert overrides == {**model.env_overrides, "max_steps": 15}
+    assert factory(None, 0).model.observation_space.shape == (model.spec.size,)
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -221,12 +242,12 @@ def test_a_model_carries_its_observation_spec_and_refuses_another(tiny_run: Path
     import shutil
 
     from uavfire.env import FireTeamEnv
-    from uavfire.models.files import load_team_policy, read_observation_spec
+    from uavfire.models.files import ModelFile, load_team_policy
 
     alone = tmp_path / "elsewhere" / "model.zip"
     alone.parent.mkdir()
     shutil.copy2(latest_checkpoint(tiny_run) / "model.zip", alone)
-    spec = read_observation_spec(alone)
+    spec = ModelFile.read(alone).spec
     trained = FireTeamEnv(6, max_steps=15, observe_velocity=True, crash_probability=0.0)
     assert spec == trained.observation_spec
     policy = load_team_policy(alone, 6)

@@ -27,10 +27,13 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uavfire.fileio import atomic_write_text
 from uavfire.observation import LAST_CURRICULUM_LEVEL
+
+if TYPE_CHECKING:
+    from uavfire.models.files import ModelFile
 
 CRASH_CAUSES = ("fire", "boundary", "random", "none")
 ROW_FIELDS = (
@@ -93,7 +96,7 @@ def team_metrics(
 
 
 def checkpoint_policy(
-    path: str | Path,
+    path: str | Path | ModelFile,
     scenario: int,
     *,
     num_drones: int = 2,
@@ -104,14 +107,16 @@ def checkpoint_policy(
     """What ``uavfire eval --checkpoint PATH`` evaluates: a policy factory for :func:`evaluate`
     (the model's deterministic team policy, ``uavfire.models.files.load_team_policy``
     with its ``selection``, at the last curriculum level) and the env overrides of the env it
-    was trained in (its ``env_overrides``; ``max_steps`` when given)."""
-    from uavfire.models.files import load_team_policy, trained_env_overrides
+    was trained in (its ``env_overrides``; ``max_steps`` when given).  ``path`` may also be
+    the file's ``uavfire.models.files.ModelFile``, already read."""
+    from uavfire.models.files import ModelFile, load_team_policy
 
-    overrides = trained_env_overrides(path)
+    model = path if isinstance(path, ModelFile) else ModelFile.read(path)
+    overrides = model.env_overrides
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     team = load_team_policy(
-        path,
+        model,
         scenario,
         num_drones=num_drones,
         env_overrides={"curriculum_level": LAST_CURRICULUM_LEVEL, **overrides},
@@ -144,9 +149,9 @@ def untrained_policy(
     the controller, the geofence) flying with a critic that has learned nothing.  Returns
     the policy factory and the env overrides of the env it trains in."""
     from uavfire.agents.policy import team_policy
-    from uavfire.models.files import build_model, config_env_overrides, make_vec_env
+    from uavfire.models.files import build_model, config_env_overrides, network_env
 
-    model = build_model(config, make_vec_env(config.replace(num_envs=1)), buffer_size=1)
+    model = build_model(config, network_env(config), buffer_size=1)
     overrides = config_env_overrides(config)
     if max_steps is not None:
         overrides["max_steps"] = max_steps

@@ -14,6 +14,9 @@ uninterrupted one.  The curriculum level of a starting episode is
 
 Finished episodes are summarised (:class:`EpisodeSummary`) and queued; the trainer
 drains them with :meth:`FireTeamVecEnv.pop_episode_summaries`.
+
+:class:`SpacesVecEnv` has the rows' spaces and nothing else: what SB3 needs to build a
+model's networks (a model that only acts, loaded from its file), without a simulator.
 """
 
 from __future__ import annotations
@@ -29,6 +32,14 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvO
 
 from uavfire.env import FireTeamEnv
 from uavfire.task import episode_success
+
+
+def row_spaces(size: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """The observation space of a drone row, ``Box(0, 1, (size,))``, and its action space,
+    ``Box(-1, 1, (3,))``, both float32."""
+    low = np.zeros(size, dtype=np.float32)
+    observation_space = gym.spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
+    return observation_space, gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 
 
 @dataclass
@@ -113,10 +124,7 @@ class FireTeamVecEnv(VecEnv):
         self.num_sims = int(num_sims)
         self.num_drones = self.sims[0].num_drones
         size = self.sims[0].observation_size
-        low = np.zeros(size, dtype=np.float32)
-        observation_space = gym.spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
-        action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-        super().__init__(self.num_sims * self.num_drones, observation_space, action_space)
+        super().__init__(self.num_sims * self.num_drones, *row_spaces(size))
         self.base_seed = seed if seed is not None else int(np.random.SeedSequence().entropy % 2**63)
         self.curriculum = curriculum
         self.episodes_started = 0
@@ -295,4 +303,33 @@ class FireTeamVecEnv(VecEnv):
         """Reseed the per-episode seed sequence (takes effect at the next episode start)."""
         if seed is not None:
             self.base_seed = int(seed)
+        return [None] * self.num_envs
+
+
+class SpacesVecEnv(VecEnv):
+    """The spaces of a one-simulator :class:`FireTeamVecEnv` (``num_drones`` rows of
+    ``observation_size`` observations) and nothing else: SB3 builds a model's networks on it
+    without a simulator.  It cannot be reset or stepped."""
+
+    def __init__(self, observation_size: int, num_drones: int) -> None:
+        self.num_drones = int(num_drones)
+        super().__init__(self.num_drones, *row_spaces(observation_size))
+
+    def _no_simulator(self, *args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError("a SpacesVecEnv has no simulator: it only gives a model its spaces")
+
+    reset = step_async = step_wait = set_attr = env_method = _no_simulator
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        if attr_name != "render_mode":  # what VecEnv asks as it starts: nothing renders here
+            self._no_simulator()
+        return [None] * len(self._get_indices(indices))
+
+    def close(self) -> None:
+        pass
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
         return [None] * self.num_envs

@@ -47,7 +47,7 @@ from uavfire.validation import check_seed
 
 MAX_WORKERS = 64
 
-__all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
+__all__ = ["add_arguments", "checkpoint_of_scenario", "evaluate", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -98,10 +98,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
     build: Callable
     if args.checkpoint is not None:
-        check_checkpoint_scenario(args.checkpoint, args.scenario)
         build = partial(
             checkpoint_policy,
-            args.checkpoint,
+            checkpoint_of_scenario(args.checkpoint, args.scenario),
             args.scenario,
             num_drones=args.num_drones,
             max_steps=args.max_steps,
@@ -136,18 +135,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_checkpoint_scenario(path: str | Path, scenario: int) -> None:
-    """Refuse a model trained on another scenario (its ``uavfire.json``, else its run's
-    ``config.yaml``); nothing to check without either, and an unreadable file is left to
-    the loader to report."""
+def checkpoint_of_scenario(path: str | Path, scenario: int) -> Any:
+    """The ``ModelFile`` of the checkpoint at ``path`` (``uavfire.models.files``), its metadata
+    read once for the loader; a model trained on another scenario (its ``uavfire.json``, else
+    its run's ``config.yaml``) is a ``UserError``.  A file that cannot be read is returned as
+    its path, for the loader to report (after the scenario its run's ``config.yaml`` names,
+    if any, is checked)."""
     from uavfire.models.config import load_yaml
-    from uavfire.models.files import read_config, run_config_of
+    from uavfire.models.files import ModelFile, run_config_of
 
     try:
-        config = read_config(Path(path))
-    except ValueError:
-        config = None
-    if config is None and run_config_of(path).is_file():
+        model = ModelFile.read(path)
+    except (ValueError, FileNotFoundError):
+        model = None
+    config = None if model is None else model.config
+    if model is None and run_config_of(path).is_file():
         config = load_yaml(run_config_of(path))
     if config is not None and config.scenario != scenario:
         raise UserError(f"checkpoint {str(path)!r} was trained on scenario {config.scenario}, not {scenario}")
+    return path if model is None else model

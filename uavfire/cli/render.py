@@ -76,11 +76,12 @@ def run(args: argparse.Namespace) -> int:
     check_arguments(args)
     overrides: dict = {}
     if args.checkpoint is not None:
-        from uavfire.models.files import load_team_policy, trained_env_overrides
+        from uavfire.models.files import ModelFile, load_team_policy
 
-        overrides = trained_env_overrides(args.checkpoint)
+        model = ModelFile.read(args.checkpoint)
+        overrides = model.env_overrides
         policy = load_team_policy(
-            args.checkpoint,
+            model,
             args.scenario,
             num_drones=args.num_drones,
             env_overrides=overrides,

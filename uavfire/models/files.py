@@ -11,12 +11,17 @@ integer from it as JSON, where the pickled entries stay strings).
 A zip without ``uavfire.json`` (saved by an older uavfire, or by SB3 itself) loads from its
 run's ``config.yaml`` when it sits in a run folder, and otherwise only with
 ``trust_pickle=True`` (``--trust-pickle``): SB3's own loader, for files you trust.
+
+A file's metadata is read once, into a :class:`ModelFile` (its config, the env overrides that
+config needs, its observation spec); a model that only acts is built on its spaces alone
+(``uavfire.agents.vec_env.SpacesVecEnv``), with no simulator unless the file stores no spec.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +29,7 @@ import numpy as np
 
 from uavfire.fileio import LIMITS, InputFileError, MiB, check_input_file, open_zip, read_zip_entry
 from uavfire.models.config import TrainConfig, from_mapping, load_yaml, with_legacy_fields
+from uavfire.observation import ObservationSpec, observation_size
 
 METADATA = "uavfire.json"
 FORMAT = 1
@@ -85,6 +91,19 @@ def build_model(config: TrainConfig, env: Any, *, buffer_size: int | None = None
     )
 
 
+def network_env(config: TrainConfig, spec: ObservationSpec | None = None) -> Any:
+    """What a model of ``config`` that only acts is built on: a ``SpacesVecEnv`` of
+    ``config.num_drones`` rows of the observations of ``spec`` (default: those of
+    ``config``'s env, their size found without simulating)."""
+    from uavfire.agents.vec_env import SpacesVecEnv
+    from uavfire.env import build_configs
+
+    if spec is not None:
+        return SpacesVecEnv(spec.size, config.num_drones)
+    _, task, _ = build_configs(config.scenario, config.env_kwargs())
+    return SpacesVecEnv(observation_size(task.max_visible_fires, task.observe_velocity), config.num_drones)
+
+
 def make_vec_env(config: TrainConfig, *, curriculum: Any = None) -> Any:
     """The ``FireTeamVecEnv`` a run of ``config`` trains on."""
     from uavfire.agents.vec_env import FireTeamVecEnv
@@ -140,25 +159,16 @@ def gradient_updates(path: Path) -> int | None:
     return updates if isinstance(updates, int) and not isinstance(updates, bool) and updates >= 0 else None
 
 
-def read_observation_spec(path: Path) -> Any:
-    """The observation spec a model file was trained on, or None when it carries none (saved
-    before specs were stored); a malformed one is ``ValueError``."""
-    from uavfire.observation import ObservationSpec
-
-    data = _read_metadata(path)
-    if data is None or "observation_spec" not in data:
-        return None
-    try:
-        return ObservationSpec.from_dict(data["observation_spec"])
-    except ValueError as error:
-        raise ValueError(f"model {str(path)!r}: {error}") from None
-
-
 def read_config(path: Path) -> TrainConfig | None:
     """The ``TrainConfig`` inside a model file, or None when it has none; a file that is not
     a zip, or whose metadata is malformed, is ``ValueError``."""
     data = _read_metadata(path)
-    return None if data is None else from_mapping(with_legacy_fields(data["config"]))
+    return None if data is None else _stored_config(data)
+
+
+def _stored_config(metadata: dict) -> TrainConfig:
+    """The ``TrainConfig`` of a file's ``uavfire.json`` (the fields it predates filled in)."""
+    return from_mapping(with_legacy_fields(metadata["config"]))
 
 
 def run_config_of(path: Path) -> Path:
@@ -172,13 +182,46 @@ def run_config_of(path: Path) -> Path:
     return resolved.parent.parent.parent / "config.yaml"
 
 
-def model_config(path: Path) -> TrainConfig | None:
-    """The config a model file was trained with: its own ``uavfire.json``, else its run's
-    ``config.yaml``, else None."""
-    config = read_config(path)
-    if config is None and run_config_of(path).is_file():
-        config = load_yaml(run_config_of(path), complete=True)
-    return config
+@dataclass(frozen=True)
+class ModelFile:
+    """A model file's metadata, read once (:meth:`read`)."""
+
+    path: Path
+    """The file (the path given, or that path with ``.zip`` where only that exists)."""
+    config: TrainConfig | None
+    """The config it was trained with: its own ``uavfire.json``'s, else its run's
+    ``config.yaml``'s, else None (a bare SB3 zip)."""
+    spec: ObservationSpec | None
+    """The observation spec of the env it was trained in; None when the file stores none."""
+
+    @classmethod
+    def read(cls, path: str | Path) -> ModelFile:
+        """The metadata of the model at ``path``.  A missing file is ``FileNotFoundError``; one
+        that is not a regular file, is not a zip or has malformed metadata is ``ValueError``."""
+        path = Path(path)
+        if not os.path.lexists(path) and path.with_suffix(".zip").is_file():
+            path = path.with_suffix(".zip")
+        if not os.path.lexists(path):
+            raise FileNotFoundError(
+                f"model {str(path)!r} does not exist (expected a .zip saved by uavfire train)"
+            )
+        check_input_file(path, "model", limit="model")  # a regular file: not a pipe, a device, a loop
+        data = _read_metadata(path)
+        config = None if data is None else _stored_config(data)
+        if config is None and run_config_of(path).is_file():
+            config = load_yaml(run_config_of(path), complete=True)
+        spec = None
+        if data is not None and "observation_spec" in data:
+            try:
+                spec = ObservationSpec.from_dict(data["observation_spec"])
+            except ValueError as error:
+                raise ValueError(f"model {str(path)!r}: {error}") from None
+        return cls(path, config, spec)
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        """:func:`config_env_overrides` of its config; {} when unknown."""
+        return {} if self.config is None else config_env_overrides(self.config)
 
 
 def load_model(
@@ -220,15 +263,8 @@ def config_env_overrides(config: TrainConfig) -> dict[str, Any]:
     return {k: v for k, v in config.env_kwargs().items() if k != "max_steps"}
 
 
-def trained_env_overrides(path: str | Path) -> dict[str, Any]:
-    """:func:`config_env_overrides` of the config a saved model was trained with; {} when
-    unknown."""
-    config = model_config(Path(path)) if Path(path).is_file() else None
-    return {} if config is None else config_env_overrides(config)
-
-
 def load_team_policy(
-    path: str | Path,
+    model: str | Path | ModelFile,
     scenario: int | None = None,
     *,
     num_drones: int = 2,
@@ -238,42 +274,37 @@ def load_team_policy(
     selection: str | None = None,
 ):
     """The deterministic team policy (``uavfire.agents.policy.team_policy``, with its
-    ``selection``) of the model at ``path``, acting in an env with ``env_overrides``
-    (default: :func:`trained_env_overrides`).
+    ``selection``) of the model at ``model`` (a path, or its :class:`ModelFile` already read),
+    acting in an env with ``env_overrides`` (default: the :attr:`ModelFile.env_overrides` of
+    its config).  Its networks are built on its stored spec's spaces; a file that stores none
+    is held to the spec of its config's env, which is then built.
 
     A missing file is ``FileNotFoundError``; an unreadable one, or one that could only be
     loaded by unpickling (no ``uavfire.json``, no run folder) without ``trust_pickle``, is
     ``ValueError``."""
     from uavfire.agents.policy import team_policy
 
-    path = Path(path)
-    if not os.path.lexists(path) and path.with_suffix(".zip").is_file():
-        path = path.with_suffix(".zip")
-    if not os.path.lexists(path):
-        raise FileNotFoundError(
-            f"model {str(path)!r} does not exist (expected a .zip saved by uavfire train)"
-        )
-    check_input_file(path, "model", limit="model")  # a regular file: not a pipe, a device, a loop
-    config = model_config(path)
+    model_file = model if isinstance(model, ModelFile) else ModelFile.read(model)
+    path, config, spec = model_file.path, model_file.config, model_file.spec
     if config is not None:
-        env = make_vec_env(config.replace(num_envs=1))
-        model = load_model(path, config, env, device=device, buffer_size=1)
+        if spec is None:  # saved before specs were, or loaded through its run's config.yaml
+            env = make_vec_env(config.replace(num_envs=1))
+            spec = env.observation_spec  # the check is never skipped
+        else:
+            env = network_env(config, spec)
+        loaded = load_model(path, config, env, device=device, buffer_size=1)
     elif trust_pickle:
-        model = load_trusted_sb3(path, device)
+        loaded = load_trusted_sb3(path, device)
     else:
         raise ValueError(
             f"model {str(path)!r} carries no {METADATA} and has no run config.yaml beside it; loading "
             "it would unpickle code from the file: pass --trust-pickle if you trust where it came from"
         )
-    overrides = trained_env_overrides(path) if env_overrides is None else dict(env_overrides)
-    spec = None  # --trust-pickle: an SB3 file says nothing of its observations; only the width is checked
-    if config is not None:
-        # A file without a stored spec (saved before specs were, or loaded through its run's
-        # config.yaml) is held to the spec its config builds: the check is never skipped.
-        spec = read_observation_spec(path) or getattr(env, "observation_spec", None)
+    # --trust-pickle: an SB3 file says nothing of its observations (spec None): only the width is checked
+    overrides = model_file.env_overrides if env_overrides is None else dict(env_overrides)
     try:
         return team_policy(
-            model, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec, selection=selection
+            loaded, scenario, num_drones=num_drones, env_overrides=overrides, spec=spec, selection=selection
         )
     except ValueError as error:
         raise ValueError(f"model {str(path)!r}: {error}") from None

@@ -221,11 +221,18 @@ def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str
     """``uavfire eval --checkpoint MODEL``: the trained env, the run's episode length, the
     model's default selection; an APE2 model is also evaluated with its actor alone on the
     same episodes, kept under :data:`ACTOR_ALONE` (rates, and each statistic's mean)."""
+    from uavfire.models.files import ModelFile
+
     scenario = int(payload["scenario"])
     summaries = {}
+    model_file = ModelFile.read(model)
     for selection in (None, "actor") if config.ape2 else (None,):
         factory, overrides = checkpoint_policy(
-            model, scenario, num_drones=config.num_drones, max_steps=config.max_steps, selection=selection
+            model_file,
+            scenario,
+            num_drones=config.num_drones,
+            max_steps=config.max_steps,
+            selection=selection,
         )
         summaries[selection], _ = evaluate(
             scenario,

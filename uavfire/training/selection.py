@@ -203,6 +203,7 @@ def select_best(
 
     from uavfire.errors import UserError
     from uavfire.evaluation import checkpoint_policy, evaluate
+    from uavfire.models.files import ModelFile
 
     run_dir = Path(run_dir)
     episodes = config.validation_episodes if episodes is None else episodes
@@ -237,9 +238,10 @@ def select_best(
     try:
         for episode, path, digest in todo:
             summaries = []
+            model = ModelFile.read(path)
             for selection in (None, "actor") if alone else (None,):
                 factory, overrides = checkpoint_policy(
-                    path,
+                    model,
                     config.scenario,
                     num_drones=config.num_drones,
                     max_steps=config.max_steps,
