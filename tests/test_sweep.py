@@ -234,10 +234,14 @@ def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path: Path):
     config = spec.trial_config(6, "baseline", 0)
     run = Path(payload["run_dir"])
     Trainer(config.replace(episodes=1), run).train()  # stands for a trial killed after episode 1
-    metrics = run_payload(payload)
+    from uavfire.cli.train import finish_run
+
+    metrics = run_payload(payload, after_training=finish_run)  # what uavfire sweep runs
     rows = read_csv(run / "metrics.csv")
     assert [row["episode"] for row in rows] == ["0", "1"]
-    assert "resuming scenario 6 from episode 1 to 2" in (run / "train.log").read_text()
+    log = (run / "train.log").read_text()
+    assert "resuming scenario 6 from episode 1 to 2" in log
+    assert "best model: models/" in log and len(list((run / "figures").glob("*.png"))) == 4  # finish_run's
     summary = json.loads(Path(payload["eval_json"]).read_text())
     assert summary["episodes"] == 2 and summary["sweep"]["train_episodes"] == 2
     assert metrics["success_rate"] == summary["success_rate"]

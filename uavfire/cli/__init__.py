@@ -1,7 +1,8 @@
 """The ``uavfire`` console script.  Each subcommand lives in its own module of this
 package (``uavfire.cli.train``, ``.eval``, ``.render``, ``.figures``, ``.bench``,
 ``.select``, ``.sweep``) with ``add_arguments(parser)`` and ``run(args) -> int``; the library code they
-call lives in ``uavfire.training``, ``uavfire.evaluation``, ``uavfire.sweep`` and ``uavfire.viz``.
+call lives in ``uavfire.models``, ``uavfire.training``, ``uavfire.evaluation``, ``uavfire.sweep``
+and ``uavfire.viz``, all below this package (``docs/api.md``, "Layers").
 
 Errors a user can cause (a bad flag or scenario, a missing file) end in one line on
 stderr and exit status 2, without a traceback; a refusal of the system (a full disk, a
