@@ -25,7 +25,7 @@ import argparse
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uavfire.baselines import UNTRAINED
 from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_config
@@ -44,6 +44,9 @@ from uavfire.evaluation import (
     write_json,
 )
 from uavfire.validation import check_seed
+
+if TYPE_CHECKING:
+    from uavfire.models.files import ModelFile
 
 MAX_WORKERS = 64
 
@@ -135,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def checkpoint_of_scenario(path: str | Path, scenario: int) -> Any:
+def checkpoint_of_scenario(path: str | Path, scenario: int) -> ModelFile | str | Path:
     """The ``ModelFile`` of the checkpoint at ``path`` (``uavfire.models.files``), its metadata
     read once for the loader; a model trained on another scenario (its ``uavfire.json``, else
     its run's ``config.yaml``) is a ``UserError``.  A file that cannot be read is returned as
