@@ -25,7 +25,7 @@ import argparse
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uavfire.baselines import UNTRAINED
 from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_config
@@ -46,7 +46,10 @@ from uavfire.evaluation import (
 )
 from uavfire.validation import check_seed
 
-__all__ = ["add_arguments", "check_checkpoint_scenario", "evaluate", "run"]
+if TYPE_CHECKING:
+    from uavfire.models.files import ModelFile
+
+__all__ = ["add_arguments", "checkpoint_of_scenario", "evaluate", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -97,10 +100,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
     build: Callable
     if args.checkpoint is not None:
-        check_checkpoint_scenario(args.checkpoint, args.scenario)
         build = partial(
             checkpoint_policy,
-            args.checkpoint,
+            checkpoint_of_scenario(args.checkpoint, args.scenario),
             args.scenario,
             num_drones=args.num_drones,
             max_steps=args.max_steps,
@@ -135,18 +137,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_checkpoint_scenario(path: str | Path, scenario: int) -> None:
-    """Refuse a model trained on another scenario (its ``uavfire.json``, else its run's
-    ``config.yaml``); nothing to check without either, and an unreadable file is left to
-    the loader to report."""
-    from uavfire.training.config import load_yaml
-    from uavfire.training.model_files import read_config, run_config_of
+def checkpoint_of_scenario(path: str | Path, scenario: int) -> ModelFile | str | Path:
+    """The ``ModelFile`` of the checkpoint at ``path`` (``uavfire.models.files``), its metadata
+    read once for the loader; a model trained on another scenario (its ``uavfire.json``, else
+    its run's ``config.yaml``) is a ``UserError``.  A file that cannot be read is returned as
+    its path, for the loader to report (after the scenario its run's ``config.yaml`` names,
+    if any, is checked)."""
+    from uavfire.models.config import load_yaml
+    from uavfire.models.files import ModelFile, run_config_of
 
     try:
-        config = read_config(Path(path))
-    except ValueError:
-        config = None
-    if config is None and run_config_of(path).is_file():
+        model = ModelFile.read(path)
+    except (ValueError, FileNotFoundError):
+        model = None
+    config = None if model is None else model.config
+    if model is None and run_config_of(path).is_file():
         config = load_yaml(run_config_of(path))
     if config is not None and config.scenario != scenario:
         raise UserError(f"checkpoint {str(path)!r} was trained on scenario {config.scenario}, not {scenario}")
+    return path if model is None else model

@@ -39,8 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavfire.evaluation import MAX_WORKERS
+    from uavfire.models.config import TrainConfig, load_yaml
     from uavfire.training.checkpoints import RunLock
-    from uavfire.training.config import TrainConfig, load_yaml
     from uavfire.training.selection import select_best
 
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:

@@ -29,6 +29,7 @@ from typing import Any, TextIO
 
 from uavfire.errors import UserError
 from uavfire.fileio import atomic_write_text, read_json
+from uavfire.models.config import with_legacy_fields
 from uavfire.sweep.jobs import (
     baselines_payload,
     finished_trial_seconds,
@@ -38,7 +39,6 @@ from uavfire.sweep.jobs import (
 )
 from uavfire.sweep.spec import SweepSpec
 from uavfire.training.checkpoints import RunLock
-from uavfire.training.config import with_legacy_fields
 
 OBJECT_STORE_BYTES = 200 * 1024**2
 """A local Ray's object store: the trials pass only small payloads and metrics."""
@@ -102,7 +102,9 @@ def run_sweep(
     ``address``: an existing Ray cluster (``auto``, ``ray://host:port``); None starts a local
     Ray on ``num_cpus`` cores (default: all) unless this process is connected already.
     ``runner(payload) -> metrics`` runs one job in a worker (default
-    :func:`uavfire.sweep.jobs.run_payload`; a test passes one that fails on purpose).
+    :func:`uavfire.sweep.jobs.run_payload`, with nothing after a trial's training but the
+    model choice; ``uavfire sweep`` gives it ``uavfire train``'s post-run steps, a test one
+    that fails on purpose).
     ``progress``: the progress lines, on ``stream`` (default stderr)."""
     stream = (stream or sys.stderr) if progress else None
     out = Path(out).resolve()
@@ -140,7 +142,7 @@ def run_sweep(
 
         report.written = write_tables(out)
         if figures:
-            from uavfire.viz.sweep_figures import make_sweep_figures
+            from uavfire.sweep.figures import make_sweep_figures
 
             report.written += make_sweep_figures(out)
     except BaseException:
