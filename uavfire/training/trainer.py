@@ -1,24 +1,10 @@
 """The training loop: APE2-TD3 (or plain TD3) over the curriculum, into a run folder
 (``uavfire train --scenario N``, ``uavfire.cli.train``).
 
-Run folder (``--out``, default ``runs/<scenario>-<timestamp>``)::
-
-    config.yaml          the resolved TrainConfig
-    metrics.csv          one row per episode (columns: ``uavfire.training.metrics.METRIC_COLUMNS``)
-    train.log            progress and warnings
-    tensorboard/         episode/* and train/* scalars, x = episode
-    trajectories/        episode_NNNNN.npz, every ``trajectory_every`` episodes and the last
-    checkpoints/         ep-NNNNN/ (model.zip, replay.npz, state.json, rng.npz) and LATEST (its name)
-    models/              ep-NNNNN.zip, every checkpoint's policy
-
-and what the command runs after the training, in the run's lock and log (``Trainer.train``'s
-``then``; ``uavfire train``'s is ``uavfire.cli.train.finish_run``)::
-
-    models/              best.zip and best.json, the kept model that did best on validation
-                         episodes (``uavfire.training.selection``)
-    validation.csv       the validation of each compared model
-    figures/             the paper's Figures 2–5 (``uavfire.viz.figures``)
-    videos/final.mp4     the delivered policy (models/best.zip, else the last), unless --no-video
+The run folder (``--out``, default ``runs/<scenario>-<timestamp>``) and each file in it are
+described once, in the documentation's "Run folders" page (``docs/run-folders.md``); what
+the command runs after the training (model choice, figures, video) runs in the run's lock
+and log as ``Trainer.train``'s ``then`` (``uavfire train``'s is ``uavfire.cli.train.finish_run``).
 
 A checkpoint is written every ``checkpoint_every`` episodes and at the end, each into a
 temporary folder that is then renamed, and ``LATEST`` is replaced atomically after it: a
