@@ -196,6 +196,7 @@ class QuadrotorDynamics(DroneDynamics):
         self.max_vertical_speed = self.params.max_vertical_speed
         self.velocity_time_constant = 1.0 / self.params.gains.velocity_gain
         self.max_vertical_acceleration = self.params.gains.max_vertical_acceleration
+        self._wind_is_known = False
         self._bound = False
 
     # ---------------------------------------------------------------- binding
@@ -274,8 +275,6 @@ class QuadrotorDynamics(DroneDynamics):
         self._lag_alpha = 1.0 - math.exp(-dt / params.motor_time_constant) if self._lag_on else 1.0
         self._gust_on = params.gust_intensity > 0
         self._wind_on = any(w != 0 for w in params.wind) or self._gust_on
-        known = getattr(self, "_wind_is_known", False) and any(w != 0 for w in params.wind)
-        self._known_wind: tuple[float, float, float] | None = params.wind if known else None
         self._gust_decay = math.exp(-dt / params.gust_time_constant)
         self._gust_drive = params.gust_intensity * math.sqrt(1.0 - self._gust_decay**2)
         self._gust_rng = np.random.default_rng(GUST_SEED)
@@ -435,7 +434,6 @@ class QuadrotorDynamics(DroneDynamics):
         parameter is."""
         self.params = dataclasses.replace(self.params, wind=tuple(wind))
         self._wind_is_known = bool(known)
-        self._known_wind = self.params.wind if known and any(w != 0 for w in self.params.wind) else None
         if self._bound:
             self._wind_on = any(w != 0 for w in self.params.wind) or self._gust_on
             self._kernel_gains[cascade.G_WIND : cascade.G_WIND + 3] = self.params.wind
@@ -443,6 +441,12 @@ class QuadrotorDynamics(DroneDynamics):
             flags = self._kernel_flags & ~(cascade.WIND | cascade.KNOWN_WIND)
             flags |= cascade.WIND if self._wind_on else 0
             self._kernel_flags = flags | (cascade.KNOWN_WIND if self._known_wind is not None else 0)
+
+    @property
+    def _known_wind(self) -> tuple[float, float, float] | None:
+        """The steady wind the autopilot feeds forward (``set_wind(..., known=True)``), or None."""
+        wind = self.params.wind
+        return wind if self._wind_is_known and any(w != 0 for w in wind) else None
 
     def wind_at(self, index: int) -> tuple[float, float, float]:
         """Air velocity (m/s, world) at drone ``index`` now: the steady wind plus its gust."""
