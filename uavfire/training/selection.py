@@ -43,10 +43,13 @@ import shutil
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uavfire.fileio import atomic_write_text, open_input, read_json
 from uavfire.validation import MAX_SEED
+
+if TYPE_CHECKING:
+    from uavfire.models.files import ModelFile
 
 VALIDATION_CSV = "validation.csv"
 BEST_MODEL = "best.zip"
@@ -272,7 +275,7 @@ def select_best(
 
 
 def _validate(
-    path: Path,
+    model: Path | ModelFile,
     selection: str | None,
     *,
     scenario: int,
@@ -281,11 +284,14 @@ def _validate(
     episodes: int,
     seed: int,
 ) -> dict[str, Any]:
-    """The evaluation summary of one kept model under ``selection`` (None: its default)."""
+    """The evaluation summary of one kept model (its path, or its file already read) under
+    ``selection`` (None: its default)."""
     from uavfire.evaluation import checkpoint_policy, evaluate
+    from uavfire.models.files import ModelFile
 
+    path = model.path if isinstance(model, ModelFile) else Path(model)
     factory, overrides = checkpoint_policy(
-        path, scenario, num_drones=num_drones, max_steps=max_steps, selection=selection
+        model, scenario, num_drones=num_drones, max_steps=max_steps, selection=selection
     )
     summary, _ = evaluate(
         scenario,
@@ -295,18 +301,22 @@ def _validate(
         num_drones=num_drones,
         overrides=overrides,
         progress=False,
-        label=Path(path).name,
+        label=path.name,
     )
     return summary
 
 
 def _measured(todo: list, selections: tuple, task: Callable, workers: int) -> Iterator[tuple[Any, list]]:
     """(model entry, its summaries in ``selections`` order) for each entry ``(episode, path,
-    digest)`` of ``todo``: in this process, in order; or over ``workers`` spawned processes
-    (one thread each), as each model's evaluations finish."""
+    digest)`` of ``todo``: in this process, in order, each model file read once; or over
+    ``workers`` spawned processes (one thread each; each task reads its file), as each model's
+    evaluations finish."""
     if workers <= 1 or len(todo) * len(selections) <= 1:
+        from uavfire.models.files import ModelFile
+
         for entry in todo:
-            yield entry, [task(entry[1], selection) for selection in selections]
+            model = ModelFile.read(entry[1])
+            yield entry, [task(model, selection) for selection in selections]
         return
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
