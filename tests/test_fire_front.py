@@ -327,8 +327,11 @@ def _episodes(env: FireTeamEnv, seed: int, episodes: int = 2, steps: int = 300):
         centres = env.snapshot()["fire_centers"]
         fires.append(len(centres))
         digest.update(centres.tobytes())
-    trajectory = {"positions": np.array(positions), "rewards": np.array(rewards)}
-    trajectory["lengths"] = np.array(lengths)
+    trajectory = {
+        "positions": np.array(positions),
+        "rewards": np.array(rewards),
+        "lengths": np.array(lengths),
+    }
     return digest.hexdigest(), fires, trajectory
 
 
