@@ -428,6 +428,9 @@ class APE2TD3(TD3):
         self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
         self.lean = bool(lean)
         self._lean_update = None
+        self.overlap: Any = None
+        """While an overlapped run collects: its ``uavfire.agents.overlap.OverlappedLearner``,
+        to which ``train`` hands the gradient steps."""
         super().__init__(policy, env, *args, **kwargs)
 
     def _setup_model(self) -> None:
@@ -464,6 +467,7 @@ class APE2TD3(TD3):
             "_pending_labels",
             "_actor_rows",
             "family_counts",
+            "overlap",
         ]
 
     # ------------------------------------------------------------ the hook
@@ -567,7 +571,12 @@ class APE2TD3(TD3):
     # ------------------------------------------------------------ losses
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """SB3's TD3 update (the lean one when ``lean`` and the setup allows, else SB3's own);
-        its mean losses are added to ``loss_totals``."""
+        its mean losses are added to ``loss_totals``.  While ``overlap`` is set the steps are
+        handed to the learner process instead (counted in ``_n_updates`` at once)."""
+        if self.overlap is not None:
+            self.overlap.request(gradient_steps)
+            self._n_updates += gradient_steps
+            return
         values = self.logger.name_to_value
         values.pop("train/actor_loss", None)  # TD3 records it only in steps with an actor update
         self.logger.name_to_excluded.pop("train/actor_loss", None)
@@ -587,6 +596,8 @@ class APE2TD3(TD3):
 
     def pop_losses(self) -> dict[str, float]:
         """Mean actor and critic loss since the last call (NaN when no update ran)."""
+        if self.overlap is not None:
+            return self.overlap.take_losses()
         out = {
             name: (total / count if count else float("nan"))
             for name, (total, count) in self.loss_totals.items()

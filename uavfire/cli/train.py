@@ -51,6 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_train_flags(parser, FLAGS[6:8])
     parser.add_argument("--no-ape2", action="store_true", help="plain TD3 with Gaussian exploration noise")
     parser.add_argument("--no-video", action="store_true", help="skip the final video")
+    parser.add_argument(
+        "--overlap",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="gradient steps in a second process while this one collects (two cores; a seeded "
+        "run then does not repeat bit for bit) (default: the config's, off)",
+    )
     add_train_flags(parser, FLAGS[8:])
 
 
@@ -60,6 +67,8 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
         overrides.update(ape2=False, actor_distill=0.0, actor_episode_share=0.0)
     if args.no_video:
         overrides["video"] = False
+    if args.overlap is not None:
+        overrides["overlap"] = args.overlap
     return overrides
 
 
@@ -104,7 +113,7 @@ def resolve(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
 
 RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")
 """What a run folder holds from its start on (a folder without them is not a run)."""
-RESUMABLE = ("episodes", "video", "checkpoint_every")
+RESUMABLE = ("episodes", "video", "checkpoint_every", "overlap")
 """Config fields a resumed run may change."""
 
 

@@ -66,6 +66,10 @@ class TrainConfig:
     """Render ``videos/final.mp4`` with the final policy at the end."""
     device: str = "auto"
     """Torch device: auto, cpu or cuda."""
+    overlap: bool = False
+    """Gradient steps in a second process while this one collects (``uavfire.agents.overlap``):
+    the loop on two cores, at the price of bit-for-bit reproducibility (the collector acts with
+    weights a few gradient steps old).  Off by default: a seeded run repeats exactly."""
     torch_threads: int = 1
     """Intra-op threads: batches are small, so one thread is as fast and shares the CPU."""
     net_arch: tuple[int, ...] = (64, 64)
@@ -204,6 +208,7 @@ RULES: dict[str, object] = {
     "ape2_draws": Integer(0, 100),
     "ape2": Flag(),
     "video": Flag(),
+    "overlap": Flag(),
     "ape2_heuristics": Flag(),
     "ape2_search": Flag(),
     "velocity_observation": Choice(VELOCITY_OBSERVATIONS),
@@ -234,6 +239,7 @@ ADDED_LATER: dict[str, Any] = {
     "actor_distill": 0.0,
     "actor_q_weight": 0.0,
     "actor_episode_share": 0.0,
+    "overlap": False,
 }
 """Fields added after the first stored configs, with the value a stored config (a run's
 ``config.yaml``, a model file's ``uavfire.json``) written before them takes: what that run

@@ -192,16 +192,25 @@ class Trainer:
         callback = EpisodeCallback(self, model, env, start_episode, started, metrics, rows, bar, signalled)
         budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
         previous = _catch_stop_signals(signalled)
+        if c.overlap:
+            from uavfire.agents.overlap import OverlappedLearner
+
+            model.overlap = OverlappedLearner(model, c)
         try:
             if self.resume and self.pending_gradient_steps:
                 # the update SB3's loop was about to run when the checkpoint was written
                 model.train(gradient_steps=self.pending_gradient_steps, batch_size=model.batch_size)
             model.learn(budget, callback=callback, log_interval=None, reset_num_timesteps=not self.resume)
         finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
-            bar.close()
-            metrics.close()
+            try:
+                if getattr(model, "overlap", None) is not None:
+                    model.overlap.close(sync=sys.exc_info()[0] is None)
+                    model.overlap = None
+            finally:
+                for number, handler in previous.items():
+                    signal.signal(number, handler)
+                bar.close()
+                metrics.close()
         if signalled[1]:
             name = signal.Signals(signalled[0]).name
             log.info("stopped by %s; checkpoint %s", name, callback.saved)
@@ -251,6 +260,8 @@ class Trainer:
         temporary = self.checkpoint_dir / f".{name}.tmp"
         shutil.rmtree(temporary, ignore_errors=True)
         temporary.mkdir()
+        if getattr(model, "overlap", None) is not None:
+            model.overlap.sync()  # the learner process's networks, targets and optimizers
         save_model(model, temporary / "model.zip", self.config)
         save_replay(model.replay_buffer, temporary / "replay.npz", getattr(model, "label_actions", None))
         pending = model.gradient_steps if model.num_timesteps > model.learning_starts else 0
