@@ -140,10 +140,10 @@ def test_the_learner_receives_the_replay_rows_as_stored():
     try:
         for count in (3, 7, 9):  # 31 rows in a buffer of 20 positions: the last piece wraps
             add(count)
-            learner.request(2)
+            learner.request(8)  # a hand-over each
         before = [p.detach().clone() for p in model.actor.parameters()]
         learner.sync()
-        assert model._n_updates == 6 == _adam_steps(model)
+        assert model._n_updates == 24 == _adam_steps(model)
         assert any(not th.equal(a, b) for a, b in zip(before, model.actor.parameters()))
         learner._send(("replay",))
         _, rows = learner._receive()

@@ -27,6 +27,9 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
 - ``learn_steps_per_s_td3`` / ``learn_steps_per_s_ape2``: team steps/s of ``learn()`` with one
   gradient step per team step (env, action selection — Gaussian noise, or APE2's candidates —
   and the update); ``ape2_learn_time_over_td3`` their time ratio;
+- ``overlap_speedup``: team steps/s of ``learn()`` with the overlapped learner (gradient steps in
+  a second process, ``uavfire train --overlap``) over the synchronous loop, chunks taking turns
+  (``overlap_learn_steps_per_s``, ``sync_learn_steps_per_s``); it needs a second free core;
 - ``render_fps``: 640 × 480 frames of ``uavfire.viz.SceneRenderer`` (off-screen, the GL backend
   that ``uavfire.glbackend`` picks: EGL where it loads);
 - ``front_step_over_scenario2``: an env step of scenario 7 with its fire front at full size
@@ -99,6 +102,7 @@ REQUIRED_KEYS = (
     "learn_steps_per_s_ape2",
     "ape2_learn_time_over_td3",
     "learn_time_over_parts",
+    "overlap_speedup",
     "render_fps",
     "eval_workers_speedup",
     "front_step_over_scenario2",
@@ -434,6 +438,55 @@ def measure_learner(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
         "ape2_learn_time_over_td3": learn_td3 / learn_ape2,
         "learner_net": float(c.net_arch[0]),
         "learner_batch_size": float(c.batch_size),
+    }
+
+
+def measure_overlap(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[str, float]:
+    """``learn()`` with the overlapped learner (``uavfire.agents.overlap``) against the
+    synchronous loop: the default ``TrainConfig``'s model, APE2 selection, one gradient step per
+    team step; chunks of ``2 × learn_steps`` team steps taking turns, each overlapped chunk
+    timed until the learner has run every step it was handed.  Timing only: the learner is not
+    told of the synchronous chunks' updates."""
+    import torch as th
+    from stable_baselines3.common.logger import configure
+
+    from uavfire.agents.overlap import OverlappedLearner
+    from uavfire.models.config import TrainConfig
+    from uavfire.models.files import build_model, make_vec_env
+
+    previous_threads = th.get_num_threads()
+    th.set_num_threads(threads)
+    c = TrainConfig(scenario=scenario, device="cpu", learning_starts=4 * TrainConfig().batch_size)
+    env = make_vec_env(c)
+    chunk = 2 * sizes.learn_steps * env.num_envs
+    model = build_model(c, env, buffer_size=c.learning_starts + 2 * sizes.repeats * chunk + 4 * chunk)
+    model.set_logger(configure(None, []))
+    learner = None
+    try:
+        model.learn(c.learning_starts + chunk)  # the warm-up, then the first updates out of the timing
+        learner = OverlappedLearner(model, c)
+        rates: dict[str, list[float]] = {"sync": [], "overlap": []}
+        for repeat in range(sizes.repeats):
+            for mode in ("sync", "overlap") if repeat % 2 == 0 else ("overlap", "sync"):
+                model.overlap = learner if mode == "overlap" else None
+                before = model.num_timesteps
+                started = time.perf_counter()
+                model.learn(chunk, reset_num_timesteps=False)
+                if mode == "overlap":
+                    learner.sync()
+                team_steps = (model.num_timesteps - before) / env.num_envs
+                rates[mode].append(team_steps / (time.perf_counter() - started))
+    finally:
+        model.overlap = None
+        if learner is not None:
+            learner.close(sync=False)
+        env.close()
+        th.set_num_threads(previous_threads)
+    sync, overlapped = statistics.median(rates["sync"]), statistics.median(rates["overlap"])
+    return {
+        "overlap_speedup": overlapped / sync,
+        "overlap_learn_steps_per_s": overlapped,
+        "sync_learn_steps_per_s": sync,
     }
 
 
@@ -795,6 +848,7 @@ def run_bench(
     sections: list[tuple[str, Callable[[], dict]]] = [
         ("physics and env", lambda: measure_physics_and_env(scenario, sizes)),
         ("learner", lambda: measure_learner(scenario, sizes, threads)),
+        ("overlapped learner", lambda: measure_overlap(scenario, sizes, threads)),
         ("render", lambda: measure_render(scenario, sizes)),
         ("evaluation workers", lambda: measure_eval_workers(scenario, sizes)),
         ("fire front", lambda: measure_front(sizes)),

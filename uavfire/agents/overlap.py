@@ -4,15 +4,15 @@ collects (``TrainConfig.overlap``, ``uavfire train --overlap``).
 SB3's loop stays in the collecting process: the env, the action choice (APE2's candidates
 scored by the critics, or Gaussian noise), the replay buffer, the callbacks and the checkpoints.
 Where it would run ``train(gradient_steps)`` it hands the steps to :class:`OverlappedLearner`,
-which sends them, with the replay rows written since the last request, down a pipe to a learner
-process holding its own copy of the model (networks, targets, Adam states, replay buffer) and
-goes on collecting at once.  The learner runs the steps (the lean update, or SB3's) and
-publishes the actor's and critics' weights into shared memory after each batch of requests; the
-collector copies the newest into its networks before each team step it hands over, so it acts
-and scores with weights at most a few gradient steps old.  An actor-learner split in the manner
-of Ape-X (Horgan et al. 2018) on one machine, with a bounded lag instead of a queue: the
-collector waits when the learner is more than :data:`MAX_LAG` gradient steps behind, so the
-schedule's ratio of gradient steps to collected steps is kept exactly.
+which sends them, every :data:`HAND_OVER_STEPS` steps and with the replay rows written
+meanwhile, down a pipe to a learner process holding its own copy of the model (networks,
+targets, Adam states, replay buffer), and goes on collecting at once.  The learner runs the
+steps (the lean update, or SB3's) and publishes the actor's and critics' weights into shared
+memory after each hand-over; the collector copies the newest into its networks at its next
+hand-over, so it acts and scores with weights a few gradient steps old.  An actor-learner split
+in the manner of Ape-X (Horgan et al. 2018) on one machine, with a bounded lag instead of a
+queue: the collector waits when the learner is more than :data:`MAX_LAG` gradient steps behind,
+so the schedule's ratio of gradient steps to collected steps is kept exactly.
 
 What it gives up: bit-for-bit equality with the synchronous loop (the collector's weights are
 a few steps old, the learner's batch draws come from its own generator), so a seeded run is
@@ -35,6 +35,10 @@ import torch as th
 MAX_LAG = 300
 """Gradient steps the learner may be behind the collector's requests (one episode's top-up of
 ``min_updates_per_episode``) before the collector waits."""
+HAND_OVER_STEPS = 8
+"""Gradient steps the collector gathers before it hands them (and the rows stored meanwhile)
+to the learner in one message: one pipe message and one weight copy per this many team steps
+instead of per step."""
 START_TIMEOUT_S = 300.0
 """How long a request for the learner's state waits for its answer."""
 REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -92,6 +96,7 @@ class OverlappedLearner:
         self.process.start()
         child.close()
         self.requested = int(model._n_updates)
+        self.owed = 0
         self.counters[1] = self.requested
         self.sent_pos, self.sent_full = 0, False
         self.seen_version = 0
@@ -101,16 +106,24 @@ class OverlappedLearner:
 
     # ------------------------------------------------------------ the collector's calls
     def request(self, gradient_steps: int) -> None:
-        """Hand ``gradient_steps`` to the learner with the rows stored since the last request;
-        take the newest published weights; wait while the learner is too far behind."""
-        self._send(("steps", int(gradient_steps), *self._new_rows()))
+        """Owe the learner ``gradient_steps``; once :data:`HAND_OVER_STEPS` are owed, hand
+        them over with the rows stored since the last hand-over and take the newest published
+        weights; wait while the learner is too far behind."""
         self.requested += int(gradient_steps)
+        self.owed += int(gradient_steps)
+        if self.owed < HAND_OVER_STEPS:
+            return
+        self._hand_over()
         self.pull_weights()
         if self.requested - self.counters[1] > MAX_LAG:
             while self.requested - self.counters[1] > MAX_LAG:
                 self._check_alive()
                 time.sleep(2e-4)
             self.pull_weights()
+
+    def _hand_over(self) -> None:
+        self._send(("steps", self.owed, *self._new_rows()))
+        self.owed = 0
 
     def pull_weights(self) -> bool:
         """Copy the learner's newest published actor and critic weights into the collector's
@@ -145,6 +158,7 @@ class OverlappedLearner:
     def sync(self) -> None:
         """Wait for every requested step, then load the learner's whole state (networks,
         targets, Adam states, update count) into the collector's model."""
+        self._hand_over()
         self._send(("state",))
         kind, payload = self._receive()
         _load_learner_state(self.model, payload)
