@@ -184,6 +184,72 @@ def test_ape2_adds_the_immediate_reward_and_energy_terms(monkeypatch):
     np.testing.assert_allclose(action, candidates[np.arange(2), nearest], atol=1e-6)
 
 
+def _random_rows(env, model, rng, batch: int):
+    """``batch`` observations from real episodes, with random candidates, validity, immediate
+    rewards and previous actions."""
+    observations = []
+    obs = env.reset()
+    while len(observations) < batch:
+        observations.extend(obs)
+        obs, *_ = env.step(rng.uniform(-1, 1, (env.num_envs, 3)).astype(np.float32))
+    observations = np.asarray(observations[:batch], dtype=np.float32)
+    candidates = rng.uniform(-1, 1, (batch, 7, 3))
+    valid = rng.random((batch, 7)) < 0.8
+    valid[:, 0] = True
+    return observations, candidates, valid, rng.standard_normal((batch, 7)), rng.uniform(-1, 1, (batch, 3))
+
+
+def test_batched_scoring_equals_the_scoring_of_each_row_and_candidate_alone():
+    """One critic call over every row's candidates scores each (row, candidate) as the critic
+    module called on that pair alone; the actor's batched action is each row's own."""
+    from uavfire.agents.ape2 import actor_forward, score_candidates
+
+    env = make_vec(num_sims=2)
+    model = make_model(env)
+    rng = np.random.default_rng(5)
+    for batch in (1, 5, 23):
+        obs, candidates, valid, immediate, previous = _random_rows(env, model, rng, batch)
+        tensor = th.as_tensor(obs)
+        scores = score_candidates(model.critic, tensor, candidates, valid, immediate, previous, 0.05)
+        expected = np.full(candidates.shape[:2], -np.inf)
+        with th.no_grad():
+            for i in range(batch):
+                for j in np.flatnonzero(valid[i]):
+                    action = th.as_tensor(candidates[i, j][None], dtype=th.float32)
+                    q = th.cat(model.critic(tensor[i : i + 1], action), dim=1).mean().item()
+                    energy = 0.05 * np.sum((candidates[i, j] - previous[i]) ** 2)
+                    expected[i, j] = q + immediate[i, j] - energy
+                np.testing.assert_allclose(
+                    actor_forward(model.actor, tensor)[i].numpy(),
+                    model.actor(tensor[i : i + 1])[0].numpy(),
+                    atol=1e-6,
+                )
+        assert np.array_equal(np.isinf(scores), ~valid)
+        np.testing.assert_allclose(scores[valid], expected[valid], rtol=1e-5, atol=1e-5)
+
+
+def test_the_lean_forward_is_the_modules_forward_bit_for_bit():
+    """The actor and critics run without their module calls give the modules' very bits on the
+    same batch (the same kernels), so the training loop's numbers are unchanged."""
+    from uavfire.agents.ape2 import actor_forward, critic_values, lean_nets
+
+    env = make_vec(num_sims=1)
+    model = make_model(env)
+    rng = np.random.default_rng(6)
+    obs = th.as_tensor(_random_rows(env, model, rng, 38)[0])
+    actions = th.as_tensor(rng.uniform(-1, 1, (38, 3)), dtype=th.float32)
+    assert lean_nets(model.actor, [model.actor.mu]) and lean_nets(model.critic, list(model.critic.q_networks))
+    with th.no_grad():
+        assert th.equal(actor_forward(model.actor, obs), model.actor(obs))
+        assert th.equal(
+            critic_values(model.critic, obs, actions), th.cat(model.critic(obs, actions), 1).mean(1)
+        )
+    # another kind of critic is called as it is
+    other = PreferenceCritic([0.1, 0.2, 0.3])
+    assert lean_nets(other, [th.nn.Sequential(th.nn.Linear(2, 1))]) is None
+    assert th.equal(critic_values(other, obs, actions), th.cat(other(obs, actions), 1).mean(1))
+
+
 def test_a_scorer_without_geometry_is_refused_where_heuristics_or_search_are_on():
     env = make_vec(num_sims=1)
     zero_reward = lambda obs, candidates: np.zeros(candidates.shape[:2])  # noqa: E731

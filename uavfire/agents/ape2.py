@@ -40,7 +40,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.td3.policies import TD3Policy
 
-from uavfire.agents.lean_td3 import lean_train
+from uavfire.agents.lean_td3 import LeanMLP, lean_train
 from uavfire.observation import decode
 
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -121,7 +121,9 @@ def candidate_predictor(predictor: Callable[[np.ndarray, np.ndarray], np.ndarray
     return score
 
 
-def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
+def heuristic_candidates(
+    observations: np.ndarray, geometry: Any, seen: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Fire-directed candidates (B, 4, 3) and their validity (B,) (False: no fire known).
 
     ``geometry`` is an ``ImmediateRewardPredictor``: its ``spec`` (the observation spec) decodes
@@ -130,9 +132,10 @@ def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.nd
     ``config.optimal_distance`` (m).  Radially each
     candidate closes a fraction of the gap to d* per step — toward the fire when farther,
     away when nearer — and retreats at ``RETREAT_COMMAND`` inside the safety margin;
-    tangentially it patrols around the fire.  Altitude is held.
+    tangentially it patrols around the fire.  Altitude is held.  ``seen``: the observations
+    already decoded, if they are.
     """
-    seen = decode(geometry.spec, observations)
+    seen = decode(geometry.spec, observations) if seen is None else seen
     step_length = float(np.asarray(geometry.step_length, dtype=np.float64)[0])
     position = seen.position[:, :2]
     fire = seen.nearest_fire[:, :2]
@@ -152,15 +155,18 @@ def heuristic_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.nd
     return candidates, known
 
 
-def search_candidates(observations: np.ndarray, geometry: Any) -> tuple[np.ndarray, np.ndarray]:
+def search_candidates(
+    observations: np.ndarray, geometry: Any, seen: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Search candidates (B, 4, 3) and their validity (B,) (True while no fire is known).
 
     At ``SEARCH_COMMAND`` horizontally: toward the arena's centre, round it counter-clockwise
     and clockwise (an orbit of the centre at the drone's distance), and straight away from the
     nearest teammate (round the centre when alone).  Altitude is held, except within
     ``SEARCH_ALTITUDE_BAND`` of the floor or the ceiling, out of which it climbs or sinks.
-    ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec`` and ``step_length``)."""
-    seen = decode(geometry.spec, observations)
+    ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec`` and ``step_length``); ``seen``
+    the observations already decoded, if they are."""
+    seen = decode(geometry.spec, observations) if seen is None else seen
     arena = np.asarray(geometry.spec.arena_size, dtype=np.float64)
     position = seen.position
     offset = arena[None, :2] / 2 - position[:, :2]
@@ -202,15 +208,58 @@ def build_candidates(
         noise = rng.standard_normal((batch, len(sigmas), 3)) * sigmas[None, :, None]
         parts.append(actor_actions[:, None, :] + noise)
         masks.append(np.ones((batch, len(sigmas)), dtype=bool))
+    fire_directed = geometry is not None and (settings.heuristics or settings.search)
+    seen = decode(geometry.spec, observations) if fire_directed else None
     if settings.heuristics and geometry is not None:
-        heuristic, known = heuristic_candidates(observations, geometry)
+        heuristic, known = heuristic_candidates(observations, geometry, seen)
         parts.append(heuristic)
         masks.append(np.repeat(known[:, None], NUM_HEURISTICS, axis=1))
     if settings.search and geometry is not None:
-        search, searching = search_candidates(observations, geometry)
+        search, searching = search_candidates(observations, geometry, seen)
         parts.append(search)
         masks.append(np.repeat(searching[:, None], NUM_SEARCH, axis=1))
     return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0), np.concatenate(masks, axis=1)
+
+
+def lean_nets(module: Any, nets: list[Any]) -> list[LeanMLP] | None:
+    """``nets`` (SB3 ``Sequential`` MLPs of ``module``, an SB3 ``Actor`` or ``ContinuousCritic``
+    on flat observations) as :class:`LeanMLP` s, which run the same kernels on the same inputs
+    without the module calls; None when ``module`` is another kind (call it instead).  Cached
+    on the module while its first layer is the one parsed."""
+    from stable_baselines3.common.policies import ContinuousCritic
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from stable_baselines3.td3.policies import Actor
+
+    cached = module.__dict__.get("_lean_nets")
+    if cached is not None and cached[0] is nets[0][0].weight:
+        return cached[1]
+    parsed = None
+    if type(module) in (Actor, ContinuousCritic) and type(module.features_extractor) is FlattenExtractor:
+        mlps = [LeanMLP.parse(net) for net in nets]
+        parsed = None if any(mlp is None for mlp in mlps) else mlps
+    module.__dict__["_lean_nets"] = (nets[0][0].weight, parsed)
+    return parsed
+
+
+def actor_forward(actor: Any, observations: th.Tensor) -> th.Tensor:
+    """``actor(observations)`` without gradients (the same kernels, fewer calls where
+    :func:`lean_nets` can)."""
+    with th.no_grad():
+        mlps = lean_nets(actor, [actor.mu]) if hasattr(actor, "mu") else None
+        return mlps[0].forward(observations.float()) if mlps else actor(observations)
+
+
+def critic_values(critic: Any, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """The mean over the critics of Q(s, a), (B,), without gradients (the same kernels, fewer
+    calls where :func:`lean_nets` can)."""
+    with th.no_grad():
+        mlps = lean_nets(critic, list(critic.q_networks)) if hasattr(critic, "q_networks") else None
+        if mlps:
+            rows = th.cat([observations.float(), actions], dim=1)
+            values = [mlp.forward(rows) for mlp in mlps]
+        else:
+            values = critic(observations, actions)
+        return th.cat(values, dim=1).mean(dim=1)
 
 
 def score_candidates(
@@ -224,10 +273,9 @@ def score_candidates(
 ) -> np.ndarray:
     """Scores (B, C): immediate + mean_k Q_k(s, a) − energy_coef·‖a − a_prev‖²; invalid → −inf."""
     batch, count, _ = candidates.shape
-    with th.no_grad():
-        obs = observations.repeat_interleave(count, dim=0)
-        acts = th.as_tensor(candidates.reshape(-1, 3), dtype=obs.dtype, device=obs.device)
-        q_values = th.cat(critic(obs, acts), dim=1).mean(dim=1)
+    obs = observations.repeat_interleave(count, dim=0)
+    acts = th.as_tensor(candidates.reshape(-1, 3), dtype=obs.dtype, device=obs.device)
+    q_values = critic_values(critic, obs, acts)
     scores = q_values.cpu().numpy().astype(np.float64).reshape(batch, count)
     if immediate is not None:
         scores = scores + immediate
@@ -481,8 +529,7 @@ class APE2TD3(TD3):
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
             obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
-            with th.no_grad():
-                actor_actions = self.actor(obs_tensor).cpu().numpy()
+            actor_actions = actor_forward(self.actor, obs_tensor).cpu().numpy()
             previous = self._previous(n_envs)
             chosen, families = choose_candidates(
                 self.critic,

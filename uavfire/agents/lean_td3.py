@@ -15,7 +15,7 @@ What is leaner, per gradient step (measured by ``uavfire bench``: about 2.1-2.5x
 steps/s of stock SB3 on the default 64 x 64 nets, batch 256, one CPU thread):
 
 - no autograd: the whole update runs under ``torch.no_grad`` and each MLP's backward pass is
-  written out (:class:`_MLP`) with the kernels autograd would call, so no graph is built and
+  written out (:class:`LeanMLP`) with the kernels autograd would call, so no graph is built and
   none is walked.  Only the gradients that are used are computed: the actor loss's pass goes
   through Q_1 to the action columns only, where SB3 also fills (and then discards) the critic's
   weight gradients;
@@ -56,7 +56,7 @@ _threshold_backward = th.ops.aten.threshold_backward
 _tanh_backward = th.ops.aten.tanh_backward
 
 
-class _MLP:
+class LeanMLP:
     """One of SB3's MLPs (``Linear`` layers with ``ReLU`` between them, and nothing or ``Tanh``
     after the last) run without autograd, with its backward pass written out: the same kernels
     autograd would call (``mm`` for weight gradients, ``sum`` for biases, ``threshold_backward``
@@ -69,7 +69,7 @@ class _MLP:
         self.tanh = tanh
 
     @staticmethod
-    def parse(sequential: nn.Module) -> _MLP | None:
+    def parse(sequential: nn.Module) -> LeanMLP | None:
         """The MLP of ``sequential``, or None when it is not one of that form."""
         if not isinstance(sequential, nn.Sequential):
             return None
@@ -84,7 +84,7 @@ class _MLP:
             return None
         if any(type(m) is not nn.ReLU for m in modules[1::2]):
             return None
-        return _MLP(linears, tanh)
+        return LeanMLP(linears, tanh)
 
     def forward(self, x: th.Tensor) -> th.Tensor:
         last = len(self.weights) - 1
@@ -154,7 +154,7 @@ def unsupported(model: Any) -> str | None:
     }
     params: dict[str, list[th.Tensor]] = {}
     for name, sequentials in nets.items():
-        mlps = [_MLP.parse(seq) for seq in sequentials]
+        mlps = [LeanMLP.parse(seq) for seq in sequentials]
         if any(mlp is None for mlp in mlps):
             return f"{name}: nets other than Linear layers with ReLU between (and Tanh at the end)"
         params[name] = [p for mlp in mlps for p in mlp.params]  # type: ignore[union-attr]
@@ -311,10 +311,10 @@ class LeanUpdate:
             raise ValueError(f"the lean TD3 update does not support this model: {reason}")
         self.model = model
         self.policy = model.policy
-        self.actor = _MLP.parse(model.actor.mu)
-        self.actor_target = _MLP.parse(model.actor_target.mu)
-        self.critics = [_MLP.parse(q) for q in model.critic.q_networks]
-        self.critic_targets = [_MLP.parse(q) for q in model.critic_target.q_networks]
+        self.actor = LeanMLP.parse(model.actor.mu)
+        self.actor_target = LeanMLP.parse(model.actor_target.mu)
+        self.critics = [LeanMLP.parse(q) for q in model.critic.q_networks]
+        self.critic_targets = [LeanMLP.parse(q) for q in model.critic_target.q_networks]
         self.polyak = [
             (list(model.critic_target.parameters()), list(model.critic.parameters())),
             (list(model.actor_target.parameters()), list(model.actor.parameters())),
