@@ -273,7 +273,7 @@ def score_candidates(
 ) -> np.ndarray:
     """Scores (B, C): immediate + mean_k Q_k(s, a) − energy_coef·‖a − a_prev‖²; invalid → −inf."""
     batch, count, _ = candidates.shape
-    obs = observations.repeat_interleave(count, dim=0)
+    obs = observations[:, None, :].expand(-1, count, -1).reshape(batch * count, -1)  # each row C times
     acts = th.as_tensor(candidates.reshape(-1, 3), dtype=obs.dtype, device=obs.device)
     q_values = critic_values(critic, obs, acts)
     scores = q_values.cpu().numpy().astype(np.float64).reshape(batch, count)
@@ -528,7 +528,11 @@ class APE2TD3(TD3):
             action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
-            obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
+            last = self._last_obs
+            if isinstance(last, np.ndarray) and last.dtype == np.float32 and self.device.type == "cpu":
+                obs_tensor = th.as_tensor(last)  # what obs_to_tensor makes of it, without its checks
+            else:
+                obs_tensor, _ = self.policy.obs_to_tensor(last)
             actor_actions = actor_forward(self.actor, obs_tensor).cpu().numpy()
             previous = self._previous(n_envs)
             chosen, families = choose_candidates(
