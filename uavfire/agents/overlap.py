@@ -100,6 +100,7 @@ class OverlappedLearner:
         self.counters[1] = self.requested
         self.sent_pos, self.sent_full = 0, False
         self.seen_version = 0
+        self.published_losses = np.zeros(4)
         self.taken_losses = np.zeros(4)
         self._send(("start", _learner_state(model), *self._new_rows()))
         self._receive()  # the learner has imported, built the model and taken the state
@@ -137,7 +138,7 @@ class OverlappedLearner:
         if self.counters[0] != version:
             return False
         self.seen_version = version
-        self._losses_published = losses
+        self.published_losses = losses
         offset = 0
         with th.no_grad():
             for param, size in zip(self.params, self.sizes):
@@ -148,7 +149,7 @@ class OverlappedLearner:
     def take_losses(self) -> dict[str, float]:
         """Mean actor and critic loss of the steps published since the last call (NaN: none)."""
         self.pull_weights()
-        totals = getattr(self, "_losses_published", np.zeros(4))
+        totals = self.published_losses
         new, self.taken_losses = totals - self.taken_losses, totals.copy()
         return {
             "actor_loss": new[0] / new[1] if new[1] else float("nan"),
@@ -170,7 +171,10 @@ class OverlappedLearner:
             if sync and self.process.is_alive():
                 self.sync()
             if self.process.is_alive():
-                self._send(("stop",))
+                try:
+                    self._send(("stop",))
+                except RuntimeError:  # it is going anyway; do not hide what brought us here
+                    pass
         finally:
             self.process.join(timeout=30)
             if self.process.is_alive():

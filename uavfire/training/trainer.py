@@ -192,11 +192,13 @@ class Trainer:
         callback = EpisodeCallback(self, model, env, start_episode, started, metrics, rows, bar, signalled)
         budget = (c.episodes - start_episode + 1) * c.max_steps * env.num_envs * 2
         previous = _catch_stop_signals(signalled)
-        if c.overlap:
-            from uavfire.agents.overlap import OverlappedLearner
-
-            model.overlap = OverlappedLearner(model, c)
         try:
+            if c.overlap:
+                from uavfire.agents.overlap import OverlappedLearner
+
+                if model.device.type != "cpu":
+                    raise UserError(f"--overlap runs its learner on the CPU; this run is on {model.device}")
+                model.overlap = OverlappedLearner(model, c)
             if self.resume and self.pending_gradient_steps:
                 # the update SB3's loop was about to run when the checkpoint was written
                 model.train(gradient_steps=self.pending_gradient_steps, batch_size=model.batch_size)
