@@ -216,3 +216,28 @@ def test_cli_untrained_flies_the_network_a_run_starts_from(tmp_path, capsys):
 )
 def test_cli_recipe_errors(extra, message, capsys):
     assert message in run_error(["eval", "--scenario", "5", *extra, "--episodes", "1"], capsys)
+
+
+def test_this_process_and_a_worker_share_the_episodes_with_the_numbers_of_one(monkeypatch):
+    """With two workers this process runs blocks while the other starts up, and each block
+    goes to whichever is free; the summary and rows are those of one process.  This process is
+    slowed here (a second a block) so that the worker surely takes some."""
+    import time
+    from functools import partial
+
+    import uavfire.evaluation as evaluation
+
+    build = partial(evaluation.baseline_source, "orbit", {"max_steps": 12})
+    alone = evaluation.evaluate_in_workers(6, build, workers=1, episodes=9, seed=5, progress=False)
+    here: list[int] = []
+    original = evaluation._run_block
+
+    def slow(env, team, episodes, seed, progress):
+        here.append(episodes.start)
+        time.sleep(1.0)
+        return original(env, team, episodes, seed, progress)
+
+    monkeypatch.setattr(evaluation, "_run_block", slow)
+    shared = evaluation.evaluate_in_workers(6, build, workers=2, episodes=9, seed=5, progress=False)
+    assert shared == alone
+    assert 1 <= len(here) < 9  # both processes ran blocks (of one episode each)

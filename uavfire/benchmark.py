@@ -39,7 +39,8 @@ Keys of :func:`run_bench`'s report (``REQUIRED_KEYS``; all positive):
   (``front_scenario2_step_us``); 2 drones hovering in calm air, chunks interleaved;
   ``front_burning_cells`` the full front's size.  The issue's goal: at most 1.5;
 - ``eval_workers_speedup``: wall time of ``uavfire eval`` (``evaluate_in_workers``, the orbit
-  baseline) with 1 worker over 2, start-up of the worker processes included;
+  baseline, ``eval_episodes`` episodes of 300 steps) with 1 worker over 2 (this process and one
+  started for it), start-up of the worker process included;
   ``eval_workers_identical``: 1.0 when both summaries are the same.
 
 ``scaling``: env step time for 1, 2, 4, 8, 16 drones (the bench scenario), 1, 8, 32 fires
@@ -492,8 +493,10 @@ def measure_overlap(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
 
 # ---------------------------------------------------------------------------- render
 EVAL_WORKERS = 2
-EVAL_STEPS = 100
-"""Episode length of the evaluation section (the orbit baseline, which never crashes)."""
+EVAL_STEPS = 300
+"""Episode length of the evaluation section (the orbit baseline, which never crashes): the
+default 300, so that the ratio is that of an evaluation a user runs (a worker's start-up, ~3 s
+here, is then a small share of it)."""
 
 
 def measure_eval_workers(scenario: int, sizes: BenchSizes) -> dict[str, float]:

@@ -20,12 +20,13 @@ that distance ≤ d* + :data:`WATCH_TOLERANCE` (d*: the reward's ``optimal_dista
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -280,9 +281,11 @@ def evaluate_in_workers(
     label: str | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """:func:`evaluate` of the policy ``build()`` gives (a baseline name or a policy factory,
-    and the env overrides), its episodes split over ``workers`` processes: each builds the
-    policy once and runs contiguous blocks of episodes with the same per-episode seeds, so
-    the summary and rows are those of ``workers=1`` (which runs here, in this process).
+    and the env overrides), its episodes split over ``workers`` processes, this one and
+    ``workers − 1`` started for it: each builds the policy once and runs blocks of contiguous
+    episodes, handed out as it finishes the last, with the same per-episode seeds, so the
+    summary and rows are those of ``workers=1`` (which runs here alone).  This process starts
+    on its blocks at once, while the others are still starting up.
     ``build`` must pickle (a module-level function, or a ``functools.partial`` of one)."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int of at least 1, got {workers!r}")
@@ -299,6 +302,7 @@ def evaluate_in_workers(
             label=label,
         )
     import multiprocessing
+    import threading
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
@@ -307,35 +311,92 @@ def evaluate_in_workers(
     if label is None:
         label = policy if isinstance(policy, str) else getattr(policy, "__name__", "policy")
     workers = min(workers, episodes)
-    block = max(1, min(EPISODES_PER_WORKER // 2, -(-episodes // workers)))
+    block = max(1, min(EPISODES_PER_WORKER // 2, -(-episodes // (BLOCKS_PER_WORKER * workers))))
     starts = list(range(0, episodes, block))
-    rows: list[dict[str, Any]] = []
-    counts = None
+    blocks = iter(starts)
+    lock = threading.Lock()
+    results: dict[int, tuple] = {}
+    failures: list[BaseException] = []
     bar = tqdm(total=episodes, unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+
+    def take() -> int | None:
+        with lock:
+            return None if failures else next(blocks, None)
+
     context = multiprocessing.get_context("spawn")  # torch's thread pools do not survive a fork
     try:
         with ProcessPoolExecutor(
-            workers,
+            workers - 1,
             mp_context=context,
             initializer=_start_worker,
             initargs=(scenario, build, num_drones, seed),
         ) as pool:
-            futures = [pool.submit(_worker_block, start, min(start + block, episodes)) for start in starts]
-            for future in futures:
+
+            def submit() -> None:
+                start = take()
+                if start is not None:
+                    future = pool.submit(_worker_block, start, min(start + block, episodes))
+                    future.add_done_callback(lambda done, start=start: collect(start, done))
+
+            def collect(start: int, future: Any) -> None:
                 try:
-                    block_rows, block_counts, selection = future.result()
-                except BrokenProcessPool:
-                    raise ChildProcessError(
-                        "an evaluation worker process died (out of memory, or killed); "
-                        "rerun with fewer --workers, or --workers 1"
-                    ) from None
-                rows.extend(block_rows)
-                if block_counts is not None:
-                    counts = block_counts if counts is None else counts + block_counts
-                bar.update(len(block_rows))
+                    results[start] = future.result()
+                except BaseException as error:  # noqa: BLE001 - raised below, in this thread
+                    with lock:
+                        failures.append(error)
+                    return
+                bar.update(len(results[start][0]))
+                submit()  # this worker's next block
+
+            for _ in range(workers - 1):  # a worker gets its first block once it is up
+                pool.submit(_ready).add_done_callback(lambda _: submit())
+            # this process is the last worker: it runs blocks while the others start up
+            with _one_torch_thread():
+                env, team = _env_and_team(scenario, policy, overrides, num_drones, seed)
+                while (start := take()) is not None:
+                    results[start] = _run_block(
+                        env, team, range(start, min(start + block, episodes)), seed, False
+                    )
+                    bar.update(len(results[start][0]))
     finally:
         bar.close()
+    if failures:
+        if isinstance(failures[0], BrokenProcessPool):
+            raise ChildProcessError(
+                "an evaluation worker process died (out of memory, or killed); "
+                "rerun with fewer --workers, or --workers 1"
+            ) from None
+        raise failures[0]
+    rows: list[dict[str, Any]] = []
+    counts = None
+    for start in starts:  # episode order, whichever process ran each block
+        block_rows, block_counts, selection = results[start]
+        rows.extend(block_rows)
+        if block_counts is not None:
+            counts = block_counts if counts is None else counts + block_counts
     return _summary(rows, scenario, label, seed, counts, selection), rows
+
+
+BLOCKS_PER_WORKER = 4
+"""Blocks of episodes per worker (at most ``EPISODES_PER_WORKER // 2`` episodes each): small
+enough that this process, which starts at once, takes the blocks the others are not yet up
+for, and that the last blocks end close together."""
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """One torch thread in this process while it runs beside the workers (each runs one);
+    nothing to do where torch is not loaded (a baseline)."""
+    th = sys.modules.get("torch")
+    if th is None:
+        yield
+        return
+    previous = th.get_num_threads()
+    th.set_num_threads(1)
+    try:
+        yield
+    finally:
+        th.set_num_threads(previous)
 
 
 _WORKER: dict[str, Any] = {}
@@ -356,6 +417,10 @@ def _start_worker(scenario: int, build: Callable, num_drones: int, seed: int) ->
     policy, overrides = build()
     env, team = _env_and_team(scenario, policy, overrides, num_drones, seed)
     _WORKER.update(env=env, team=team, seed=seed)
+
+
+def _ready() -> None:
+    """A worker's first task: it returns once the worker has started and built its policy."""
 
 
 def _worker_block(start: int, stop: int) -> tuple[list[dict[str, Any]], Any, str | None]:
