@@ -333,3 +333,47 @@ def test_predictor_brakes_for_every_known_fire_not_only_the_nearest(make_env):
     assert brake > dash and dash < -5
     alone = env.reward_predictor(np.repeat(nearest_only, 2, axis=0), actions)
     assert alone[0] > -5  # with only the fire behind it, the same dash overruns nothing
+
+
+def test_team_proximity_pays_only_the_drone_nearest_the_fire():
+    distances = np.array([3.0, 1.0, 1.0])  # drone 1 and 2 tie: the lower index is paid
+    paper = model(3).compute(inputs(3, distance_to_fire=distances))[1]["proximity"]
+    team = model(3, team_proximity=True).compute(inputs(3, distance_to_fire=distances))[1]["proximity"]
+    np.testing.assert_allclose(team, [0.0, paper[1], 0.0])
+    assert paper[0] > 0 and paper[2] == paper[1] == pytest.approx(1.5)
+    # one drone: its own proximity, as the paper's
+    alone = model(1, team_proximity=True).compute(inputs(1, distance_to_fire=np.array([1.0])))[1]
+    assert alone["proximity"][0] == pytest.approx(1.5)
+    # the other terms are untouched
+    for name in TERMS:
+        if name != "proximity":
+            np.testing.assert_array_equal(
+                model(3).compute(inputs(3, distance_to_fire=distances))[1][name],
+                model(3, team_proximity=True).compute(inputs(3, distance_to_fire=distances))[1][name],
+            )
+
+
+def test_the_predictor_pays_team_proximity_only_where_the_drone_will_be_nearest(make_env):
+    """The immediate-reward predictor of ``team_proximity``: a candidate earns the proximity
+    term only if it leaves the drone at least as near the fire as its teammate is."""
+    paper = make_env(6, observe_velocity=False)
+    team = make_env(6, observe_velocity=False, team_proximity=True)
+    spec = team.observation_spec
+    fire = np.array([[[10.0, 5.0, 5.0]]])
+    radius = spec.fire_radius + spec.box_half_extent
+    drone = np.array([[10.0 - radius - 1.0, 5.0, 3.0]])  # at d* from the surface
+    stay = np.zeros((1, 3))
+    for mate_gap, paid in ((3.0, True), (0.2, False)):
+        mate = np.array([[10.0 + radius + mate_gap, 5.0, 3.0]])
+        obs = encode(spec, drone, np.zeros(1), mate, fire)
+        expected = paper.reward_predictor(obs, stay)
+        got = team.reward_predictor(obs, stay)
+        if paid:
+            np.testing.assert_allclose(got, expected)
+        else:  # at d* the raw proximity is its peak, 1: the prediction is that much lower
+            assert got[0] == pytest.approx(expected[0] - RewardConfig().proximity_weight)
+    # alone (its teammate is itself) or with no fire known: the paper's prediction
+    alone = encode(spec, drone, np.zeros(1), drone, fire)
+    np.testing.assert_allclose(team.reward_predictor(alone, stay), paper.reward_predictor(alone, stay))
+    blind = encode(spec, drone, np.zeros(1), drone + 2.0, np.zeros((1, 0, 3)))
+    np.testing.assert_allclose(team.reward_predictor(blind, stay), paper.reward_predictor(blind, stay))

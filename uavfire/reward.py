@@ -130,6 +130,10 @@ class RewardConfig:
     (``uavfire.returns``, ``tests/test_returns.py``)."""
     disabled_rewards: tuple[str, ...] = ()
     """Ablation: components (any of ``COMPONENTS``) switched off."""
+    team_proximity: bool = False
+    """Beyond the paper: the proximity term paid once a step, to the drone nearest a fire (the
+    lowest index on a tie), and none of it to the others, so that a second drone gains nothing
+    by holding station beside the first.  False: every drone's own proximity (the paper's)."""
 
     def __post_init__(self) -> None:
         disabled = self.disabled_rewards
@@ -164,6 +168,7 @@ class RewardConfig:
                 "curriculum_step": NON_NEGATIVE,
                 "normalize_after": Integer(0),
                 "normalize_center": Flag(),
+                "team_proximity": Flag(),
                 "regeneration_rate": PROBABILITY,
                 "cell_size": Number(0.05, 10.0),  # the 20 x 10 m floor in 80,000 cells at most
                 "energy_ema": Number(0.0, 1.0, low_open=True),
@@ -308,6 +313,8 @@ class RewardModel:
         distance = step.distance_to_fire
 
         proximity = self.proximity_raw(distance, step.safety_margin)
+        if c.team_proximity and n > 1:
+            proximity = np.where(np.arange(n) == np.argmin(distance), proximity, 0.0)
         self.grid.regenerate()
         exploration = self.grid.visit(self.grid.cells(step.positions))
         change = ((step.actions - self.previous_actions) ** 2).sum(axis=1)
@@ -454,6 +461,8 @@ class ImmediateRewardPredictor:
         prox = proximity_shape(
             distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
         )
+        if c.team_proximity:  # paid only if this drone will be the team's nearest
+            prox = np.where(distance <= self._teammate_distance(seen), prox, 0.0)
         moved = row_norms(step)
         score = np.zeros(len(after))
         if c.enabled("proximity"):
@@ -467,6 +476,17 @@ class ImmediateRewardPredictor:
         if self.observe_velocity:
             score -= c.collision_penalty * self._overshoot(after, velocity, seen.fires, seen.fires_known)
         return score
+
+    def _teammate_distance(self, seen: DecodedObservation) -> np.ndarray:
+        """(B,) metres from the nearest teammate to the surface of the nearest known fire; inf
+        with no fire known, or alone (the observation then gives the drone's own position as
+        its teammate's)."""
+        mate = seen.teammate[:, None, :2]
+        offset = np.maximum(np.abs(mate - seen.fires[:, :, :2]) - self.box_half_extent, 0.0)
+        surface = np.where(seen.fires_known, row_norms(offset) - self.fire_radius, np.inf)
+        nearest = surface.min(axis=1, initial=np.inf)
+        alone = np.all(seen.teammate == seen.position, axis=1)
+        return np.where(alone, np.inf, nearest)
 
     def _overshoot(
         self,
