@@ -119,8 +119,8 @@ def test_the_learner_receives_the_replay_rows_as_stored():
     buffer's end) land where the collector stored them, and the weights it publishes are its own."""
     from stable_baselines3.common.logger import configure
 
-    from uavfire.agents.overlap import REPLAY_ARRAYS, OverlappedLearner
     from uavfire.models.files import build_model
+    from uavfire.training.overlap import REPLAY_ARRAYS, OverlappedLearner
 
     config = TrainConfig(scenario=6, net_arch=(8, 8), batch_size=8, buffer_size=40, learning_starts=0)
     env = network_env(config)

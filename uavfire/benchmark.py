@@ -443,7 +443,7 @@ def measure_learner(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
 
 
 def measure_overlap(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[str, float]:
-    """``learn()`` with the overlapped learner (``uavfire.agents.overlap``) against the
+    """``learn()`` with the overlapped learner (``uavfire.training.overlap``) against the
     synchronous loop: the default ``TrainConfig``'s model, APE2 selection, one gradient step per
     team step; chunks of ``2 × learn_steps`` team steps taking turns, each overlapped chunk
     timed until the learner has run every step it was handed.  Timing only: the learner is not
@@ -451,9 +451,9 @@ def measure_overlap(scenario: int, sizes: BenchSizes, threads: int = 1) -> dict[
     import torch as th
     from stable_baselines3.common.logger import configure
 
-    from uavfire.agents.overlap import OverlappedLearner
     from uavfire.models.config import TrainConfig
     from uavfire.models.files import build_model, make_vec_env
+    from uavfire.training.overlap import OverlappedLearner
 
     previous_threads = th.get_num_threads()
     th.set_num_threads(threads)

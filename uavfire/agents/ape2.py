@@ -477,7 +477,7 @@ class APE2TD3(TD3):
         self.lean = bool(lean)
         self._lean_update = None
         self.overlap: Any = None
-        """While an overlapped run collects: its ``uavfire.agents.overlap.OverlappedLearner``,
+        """While an overlapped run collects: its ``uavfire.training.overlap.OverlappedLearner``,
         to which ``train`` hands the gradient steps."""
         super().__init__(policy, env, *args, **kwargs)
 

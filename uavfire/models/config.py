@@ -67,7 +67,7 @@ class TrainConfig:
     device: str = "auto"
     """Torch device: auto, cpu or cuda."""
     overlap: bool = False
-    """Gradient steps in a second process while this one collects (``uavfire.agents.overlap``):
+    """Gradient steps in a second process while this one collects (``uavfire.training.overlap``):
     the loop on two cores, at the price of bit-for-bit reproducibility (the collector acts with
     weights a few gradient steps old).  Off by default: a seeded run repeats exactly."""
     torch_threads: int = 1

@@ -194,7 +194,7 @@ class Trainer:
         previous = _catch_stop_signals(signalled)
         try:
             if c.overlap:
-                from uavfire.agents.overlap import OverlappedLearner
+                from uavfire.training.overlap import OverlappedLearner
 
                 if model.device.type != "cpu":
                     raise UserError(f"--overlap runs its learner on the CPU; this run is on {model.device}")
