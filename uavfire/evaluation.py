@@ -127,6 +127,22 @@ def checkpoint_policy(
     return _always(team), overrides
 
 
+def rllib_policy(
+    path: str | Path, scenario: int, *, max_steps: int | None = None
+) -> tuple[Callable, dict[str, Any]]:
+    """:func:`checkpoint_policy` of an RLlib PPO policy file (``uavfire ppo``'s
+    ``models/policy.pt``, ``uavfire.models.rllib``): its deterministic team policy and the env
+    overrides of the env it was trained in."""
+    from uavfire.models.files import config_env_overrides
+    from uavfire.models.rllib import load_policy
+
+    team, policy_file = load_policy(path, scenario)
+    overrides = config_env_overrides(policy_file.config)
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
+    return _always(team), overrides
+
+
 def baseline_source(name: str, overrides: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """A baseline as :func:`evaluate_in_workers`'s ``build`` gives it: (its name, the env
     overrides)."""

@@ -1,8 +1,8 @@
 """The ``uavfire`` console script.  Each subcommand lives in its own module of this
 package (``uavfire.cli.train``, ``.eval``, ``.render``, ``.figures``, ``.bench``,
-``.select``, ``.sweep``) with ``add_arguments(parser)`` and ``run(args) -> int``; the library code they
-call lives in ``uavfire.models``, ``uavfire.training``, ``uavfire.evaluation``, ``uavfire.sweep``
-and ``uavfire.viz``, all below this package (``docs/api.md``, "Layers").
+``.select``, ``.sweep``, ``.ppo``) with ``add_arguments(parser)`` and ``run(args) -> int``; the
+library code they call lives in ``uavfire.models``, ``uavfire.training``, ``uavfire.evaluation``,
+``uavfire.sweep`` and ``uavfire.viz``, all below this package (``docs/api.md``, "Layers").
 
 Errors a user can cause (a bad flag or scenario, a missing file) end in one line on
 stderr and exit status 2, without a traceback; a refusal of the system (a full disk, a
@@ -28,6 +28,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("uavfire.cli.render", "render a policy's episodes to an MP4, off-screen"),
     "eval": ("uavfire.cli.eval", "evaluate a checkpoint or a baseline over many deterministic episodes"),
     "select": ("uavfire.cli.select", "choose a run's best kept model on validation episodes"),
+    "ppo": (
+        "uavfire.cli.ppo",
+        "train RLlib's multi-agent PPO on the PettingZoo env (a comparison)",
+    ),
     "sweep": ("uavfire.cli.sweep", "train and evaluate a grid of scenarios, configs and seeds on Ray Tune"),
 }
 

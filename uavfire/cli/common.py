@@ -52,7 +52,9 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=int, required=True, help="scenario 1..7")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument(
-        "--checkpoint", type=Path, help="a model .zip saved by uavfire train (APE2-TD3 or TD3)"
+        "--checkpoint",
+        type=Path,
+        help="a model .zip saved by uavfire train (APE2-TD3 or TD3), or a .pt policy saved by uavfire ppo",
     )
     source.add_argument(
         "--policy",
@@ -80,6 +82,25 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
         help="load an SB3 zip without uavfire metadata with SB3's loader, which unpickles it "
         "(runs code from the file: only for files you trust)",
     )
+
+
+def is_rllib_checkpoint(args: argparse.Namespace) -> bool:
+    """Whether ``--checkpoint`` names an RLlib PPO policy file (``uavfire ppo``'s ``.pt``;
+    ``uavfire.models.rllib``) rather than a model zip.  Such a policy has no APE2 candidates
+    and flies as its actor: ``--selection`` other than ``actor``, or ``--trust-pickle``, is a
+    ``UserError``."""
+    from uavfire.models.rllib import is_policy_file
+
+    if args.checkpoint is None or not is_policy_file(args.checkpoint):
+        return False
+    if args.selection not in (None, "actor"):
+        raise UserError(
+            f"--selection {args.selection}: an RLlib PPO policy ({str(args.checkpoint)!r}) has no APE2 "
+            "candidates; it flies as its actor (leave --selection out, or pass actor)"
+        )
+    if args.trust_pickle:
+        raise UserError("--trust-pickle goes with SB3 zips; an RLlib policy file holds no pickles")
+    return True
 
 
 def check_recipe_argument(args: argparse.Namespace) -> None:

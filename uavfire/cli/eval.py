@@ -7,6 +7,9 @@
     uavfire eval --scenario 5 --checkpoint runs/s5/checkpoints/ep-01000/model.zip \\
         --json runs/eval/s5.json --csv runs/eval/s5.csv
     uavfire eval --scenario 3 --policy untrained --recipe train/scenario3.yaml --seed 1000
+    uavfire eval --scenario 6 --checkpoint runs/ppo-s6/models/policy.pt --seed 7000
+
+A ``.pt`` checkpoint is a policy of the comparison learner, RLlib's PPO (``uavfire ppo``).
 
 ``--policy untrained`` flies the network a run of the recipe (``--recipe``, default the
 TrainConfig defaults) starts from, before its first gradient step: the control that says
@@ -28,7 +31,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavfire.baselines import UNTRAINED
-from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_config
+from uavfire.cli.common import (
+    add_policy_arguments,
+    check_recipe_argument,
+    is_rllib_checkpoint,
+    untrained_config,
+)
 from uavfire.errors import UserError
 from uavfire.evaluation import (
     EPISODES_PER_WORKER,
@@ -39,6 +47,7 @@ from uavfire.evaluation import (
     evaluate,
     evaluate_in_workers,
     format_table,
+    rllib_policy,
     untrained_label,
     untrained_policy,
     write_csv,
@@ -99,7 +108,10 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= workers <= MAX_WORKERS:
         raise UserError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
     build: Callable
-    if args.checkpoint is not None:
+    if is_rllib_checkpoint(args):
+        build = partial(rllib_policy, args.checkpoint, args.scenario, max_steps=args.max_steps)
+        label = str(args.checkpoint)
+    elif args.checkpoint is not None:
         build = partial(
             checkpoint_policy,
             checkpoint_of_scenario(args.checkpoint, args.scenario),

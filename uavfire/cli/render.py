@@ -19,7 +19,12 @@ import time
 from pathlib import Path
 
 from uavfire.baselines import UNTRAINED
-from uavfire.cli.common import add_policy_arguments, check_recipe_argument, untrained_from_args
+from uavfire.cli.common import (
+    add_policy_arguments,
+    check_recipe_argument,
+    is_rllib_checkpoint,
+    untrained_from_args,
+)
 from uavfire.rendering import RenderOptions
 from uavfire.viz.video import FRAMES
 
@@ -75,7 +80,12 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)  # absl installs its own
     check_arguments(args)
     overrides: dict = {}
-    if args.checkpoint is not None:
+    if is_rllib_checkpoint(args):
+        from uavfire.evaluation import rllib_policy
+
+        factory, overrides = rllib_policy(args.checkpoint, args.scenario)
+        policy = factory(None, args.seed)
+    elif args.checkpoint is not None:
         from uavfire.models.files import ModelFile, load_team_policy
 
         model = ModelFile.read(args.checkpoint)
