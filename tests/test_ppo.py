@@ -144,3 +144,10 @@ def test_a_folder_of_other_files_is_refused(tmp_path: Path, capsys):
     line = _one_line_error(argv, capsys)
     assert "holds other files ('notes.txt')" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]  # nothing written
+
+
+def test_render_flies_the_policy(tiny_run: Path, tmp_path: Path):
+    out = tmp_path / "ppo.mp4"
+    argv = ["render", "--scenario", "6", "--checkpoint", str(tiny_run / "models" / "policy.pt")]
+    assert main([*argv, "--steps", "3", "--width", "64", "--height", "48", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
