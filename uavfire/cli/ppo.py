@@ -43,13 +43,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", type=out_folder_argument, required=True, help="run folder, new or empty")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    for field in _settings_fields():
+    for field in _settings_fields():  # a flag for each PPOSettings field
         kind = float if "float" in str(field.type) else int
         parser.add_argument(
             "--" + field.name.replace("_", "-"),
             type=kind,
             default=None,
-            help=f"PPO's {field.name} (default {field.default})",
+            help=f"{field.metadata['help']} (default {field.default})",
         )
 
 

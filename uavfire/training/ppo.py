@@ -22,7 +22,7 @@ import dataclasses
 import io
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,23 +54,22 @@ class PPOSettings:
     Algorithms", Table 3: 2048 steps a batch, Adam 3e-4, 10 epochs, minibatches of 64,
     GAE λ 0.95; clip ε 0.2, their best in Table 1; separate policy and value networks)."""
 
-    minutes: float | None = None
-    """Wall-clock budget of the training iterations (None: no limit)."""
-    iterations: int | None = None
-    """Training iterations (None: until the budget or the recipe's episodes)."""
-    train_batch_size: int = 2048
-    """Env steps sampled per iteration (each gives one sample per drone)."""
-    minibatch_size: int = 64
-    num_epochs: int = 10
-    lr: float = 3e-4
-    gae_lambda: float = 0.95
-    clip_param: float = 0.2
-    entropy_coeff: float = 0.0
-    vf_clip_param: float = 1000.0
-    """RLlib clips the value loss at this; its default (10) cuts the squared error of returns
-    of this reward's size."""
-    save_every: int = 10
-    """Iterations between rewrites of ``models/policy.pt``."""
+    minutes: float | None = field(default=None, metadata={"help": "wall-clock budget of the training"})
+    iterations: int | None = field(default=None, metadata={"help": "training iterations"})
+    train_batch_size: int = field(
+        default=2048, metadata={"help": "env steps sampled an iteration (a sample per drone each)"}
+    )
+    minibatch_size: int = field(default=64, metadata={"help": "samples a gradient step"})
+    num_epochs: int = field(default=10, metadata={"help": "passes over each iteration's batch"})
+    lr: float = field(default=3e-4, metadata={"help": "Adam's learning rate"})
+    gae_lambda: float = field(default=0.95, metadata={"help": "GAE's lambda"})
+    clip_param: float = field(default=0.2, metadata={"help": "PPO's clip epsilon"})
+    entropy_coeff: float = field(default=0.0, metadata={"help": "entropy bonus coefficient"})
+    vf_clip_param: float = field(
+        default=1000.0,
+        metadata={"help": "RLlib's clamp of each sample's squared value error (RLlib's default: 10)"},
+    )
+    save_every: int = field(default=10, metadata={"help": "iterations between rewrites of models/policy.pt"})
 
     def __post_init__(self) -> None:
         if self.minutes is not None and not (math.isfinite(self.minutes) and self.minutes > 0):
