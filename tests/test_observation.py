@@ -89,3 +89,53 @@ def test_observation_noise_is_off_by_default_and_leaves_the_physics_alone(make_e
         make_env(6, position_noise=-1.0)
     with pytest.raises(ValueError, match="velocity_noise"):
         make_env(6, velocity_noise=float("inf"))
+
+
+# ----------------------------------------------------------------- the role input
+@pytest.mark.parametrize("drones, roles", [(1, [0.0]), (2, [0.0, 1.0]), (3, [0.0, 0.5, 1.0])])
+def test_the_role_is_the_last_entry_and_leaves_the_rest_as_it_was(make_env, drones: int, roles: list):
+    plain = make_env(6, num_drones=drones, seed=4, observe_velocity=True)
+    role = make_env(6, num_drones=drones, seed=4, observe_velocity=True, observe_role=True)
+    assert role.observation_spec.size == plain.observation_spec.size + 1 == 62
+    for _ in range(3):
+        with_role, _ = role.reset()
+        without, _ = plain.reset()
+        for _ in range(3):
+            action = np.tile([[0.5, -0.3, 0.1]], (drones, 1))
+            with_role, *_ = role.step(action)
+            without, *_ = plain.step(action)
+        np.testing.assert_array_equal(with_role[:, :-1], without)  # velocity and all before it
+        assert with_role[:, -1].tolist() == roles
+        seen = decode(role.observation_spec, with_role)
+        assert seen.role.tolist() == roles and decode(plain.observation_spec, without).role is None
+        np.testing.assert_allclose(seen.velocity, role.physics.drone_velocities(), atol=1e-4)
+
+
+def test_the_role_encodes_decodes_and_is_needed(make_env):
+    spec = make_env(6, observe_role=True).observation_spec  # no velocity: the role follows the fires
+    assert spec.size == 59 and spec.differences(make_env(6).observation_spec) == [
+        "observe_role: True vs False"
+    ]
+    positions = np.array([[2.0, 5.0, 3.0], [18.0, 5.0, 3.0]])
+    obs = encode(
+        spec, positions, np.zeros(2), positions[::-1], np.zeros((2, 0, 3)), roles=np.array([0.0, 1.0])
+    )
+    assert obs[:, 58].tolist() == [0.0, 1.0] and decode(spec, obs).role.tolist() == [0.0, 1.0]
+    with pytest.raises(ValueError, match="pass roles"):
+        encode(spec, positions, np.zeros(2), positions[::-1], np.zeros((2, 0, 3)))
+
+
+def test_a_spec_stored_before_the_role_input_reads_as_without_it(make_env):
+    spec = make_env(5).observation_spec
+    stored = {k: v for k, v in spec.to_dict().items() if k != "observe_role"}
+    assert ObservationSpec.from_dict(stored) == spec and not spec.observe_role
+    assert ObservationSpec.from_dict({**spec.to_dict(), "observe_role": True}).size == spec.size + 1
+
+
+def test_a_model_of_a_role_recipe_sees_the_role(tmp_path):
+    from uavfire.models.config import TrainConfig
+    from uavfire.models.files import build_model, network_env
+
+    config = TrainConfig(scenario=6, net_arch=(8, 8), env_overrides={"observe_role": True})
+    model = build_model(config, network_env(config), buffer_size=1)
+    assert model.actor.mu[0].in_features == 62 == model.critic.qf0[0].in_features - 3

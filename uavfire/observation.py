@@ -16,7 +16,9 @@ the zeros of entries 7–9.
 
 With ``observe_velocity=True`` (an extension, off by default: the paper's drones have no
 inertia, ours do) three entries follow: own velocity / top speed, mapped to [0, 1] by
-(v / v_max + 1) / 2.
+(v / v_max + 1) / 2.  With ``observe_role=True`` (an extension, off by default) one entry
+comes last: the drone's index in the team / (N − 1) (0 for a drone alone), which lets drones
+that share one policy take different parts.
 
 :class:`ObservationSpec` holds every number needed to turn these floats back into metres and
 to predict what an action does (arena, fire and box sizes, top speeds, control period,
@@ -46,6 +48,7 @@ BASE_SIZE = 10
 FIRE_SLOT_SIZE = 4
 FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
+ROLE_SIZE = 1
 CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
 """The curriculum's levels, easiest first; the safety margin narrows with each."""
 LAST_CURRICULUM_LEVEL = CURRICULUM_LEVELS[-1]
@@ -54,10 +57,13 @@ _FIELD_RULES = {"tuple": ListOf(ANY, max_length=16), "bool": Flag(), "int": Inte
 """How :meth:`ObservationSpec.from_dict` checks a stored field, by its annotated type."""
 
 
-def observation_size(max_visible_fires: int, observe_velocity: bool = False) -> int:
+def observation_size(
+    max_visible_fires: int, observe_velocity: bool = False, observe_role: bool = False
+) -> int:
     """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12),
-    plus 3 with ``observe_velocity``."""
-    return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + (VELOCITY_SIZE if observe_velocity else 0)
+    plus 3 with ``observe_velocity`` and 1 with ``observe_role``."""
+    extra = (VELOCITY_SIZE if observe_velocity else 0) + (ROLE_SIZE if observe_role else 0)
+    return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + extra
 
 
 @dataclass(frozen=True)
@@ -84,10 +90,12 @@ class ObservationSpec:
     observe_velocity: bool
     geofence: bool
     """The controller fences the arena's faces (only fires can be overrun)."""
+    observe_role: bool = False
+    """The last entry is the drone's index / (N − 1).  Absent from specs stored before it: off."""
 
     @property
     def size(self) -> int:
-        return observation_size(self.max_visible_fires, self.observe_velocity)
+        return observation_size(self.max_visible_fires, self.observe_velocity, self.observe_role)
 
     @property
     def step_length(self) -> np.ndarray:
@@ -108,6 +116,8 @@ class ObservationSpec:
     def from_dict(cls, data: Any) -> ObservationSpec:
         """The spec of :meth:`to_dict`'s data; anything else is ``ValueError``."""
         names = [f.name for f in dataclasses.fields(cls)]
+        if isinstance(data, dict) and "observe_role" not in data:
+            data = {**data, "observe_role": False}  # a spec stored before the role input
         if not isinstance(data, dict) or sorted(data) != sorted(names):
             keys = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ValueError(f"an observation spec needs exactly the keys {names}, got {keys}")
@@ -161,6 +171,8 @@ class DecodedObservation:
     """(B, K) bool: which slots hold a fire."""
     velocity: np.ndarray | None
     """(B, 3) own velocity in m/s (None without ``observe_velocity``)."""
+    role: np.ndarray | None = None
+    """(B,) the drone's index / (N − 1) (None without ``observe_role``)."""
 
 
 def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservation:
@@ -176,6 +188,7 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         start = BASE_SIZE + FIRE_SLOT_SIZE * k
         top_speed = spec.step_length / spec.control_period
         velocity = (obs[:, start : start + VELOCITY_SIZE] * 2.0 - 1.0) * top_speed
+    role = obs[:, spec.size - ROLE_SIZE] if spec.observe_role else None
     return DecodedObservation(
         position=obs[:, OWN_POSITION] * arena,
         fire_below=obs[:, FIRE_BELOW] > 0.5,
@@ -185,6 +198,7 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         fires=slots[:, :, :3] * arena,
         fires_known=slots[:, :, 3] > 0.5,
         velocity=velocity,
+        role=role,
     )
 
 
@@ -195,11 +209,13 @@ def encode(
     teammates: np.ndarray,
     fires: np.ndarray,
     velocities: np.ndarray | None = None,
+    roles: np.ndarray | None = None,
 ) -> np.ndarray:
     """The team's observations (N, ``spec.size``) float32 from, per drone: its position (N, 3),
     fire-below flag (N,), nearest teammate's position (N, 3), the known fires' centres nearest
     first (N, k, 3) with k ≤ ``max_visible_fires`` (k = 0: none known) and, with
-    ``observe_velocity``, its velocity (N, 3) m/s.  Positions are clipped into the arena."""
+    ``observe_velocity``, its velocity (N, 3) m/s and, with ``observe_role``, its role (N,)
+    in [0, 1].  Positions are clipped into the arena."""
     arena = np.asarray(spec.arena_size, dtype=np.float64)
     n = len(positions)
     obs = np.zeros((n, spec.size), dtype=np.float64)
@@ -218,5 +234,10 @@ def encode(
         if velocities is None:
             raise ValueError("this spec observes velocity: pass velocities")
         top_speed = np.asarray(spec.top_speed, dtype=np.float64)
-        obs[:, -VELOCITY_SIZE:] = ((velocities / top_speed + 1.0) / 2.0).clip(0.0, 1.0)
+        start = BASE_SIZE + FIRE_SLOT_SIZE * spec.max_visible_fires
+        obs[:, start : start + VELOCITY_SIZE] = ((velocities / top_speed + 1.0) / 2.0).clip(0.0, 1.0)
+    if spec.observe_role:
+        if roles is None:
+            raise ValueError("this spec observes the role: pass roles")
+        obs[:, spec.size - ROLE_SIZE] = roles
     return obs.astype(np.float32)

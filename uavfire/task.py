@@ -71,6 +71,9 @@ class TaskConfig:
     """Paper: up to 12 fires in the observation."""
     observe_velocity: bool = False
     """Append own velocity (3 entries) to the observation.  Off: the paper's 58 entries."""
+    observe_role: bool = False
+    """Append the drone's role (1 entry, last): its index in the team / (N − 1), so that drones
+    sharing one policy can take different parts.  Off: the paper's observation."""
     position_noise: float = 0.0
     """Standard deviation (m) of Gaussian noise on each drone's own position in its
     observation (a GNSS-grade estimate is ~0.1–1 m); 0: the true position.  Off by default."""
@@ -111,6 +114,7 @@ class TaskConfig:
                 "fence_clearance": Number(0.0, 2.0),
                 "max_visible_fires": Integer(1, MAX_FIRES),
                 "observe_velocity": Flag(),
+                "observe_role": Flag(),
                 "position_noise": Number(0.0, 100.0),  # m
                 "velocity_noise": Number(0.0, 100.0),  # m/s
                 "sensor_range": LENGTH,
@@ -231,6 +235,7 @@ class FireMonitoringTask:
             max_visible_fires=int(config.max_visible_fires),
             observe_velocity=bool(config.observe_velocity),
             geofence=config.bounds == "geofence",
+            observe_role=bool(config.observe_role),
         )
         self._noise_rng: np.random.Generator | None = None
         self.predictor = ImmediateRewardPredictor(reward_config, self.spec, self.safety_margin)
@@ -440,7 +445,8 @@ class FireMonitoringTask:
                 observed = positions + noise.normal(0.0, c.position_noise, positions.shape)
             if velocities is not None and c.velocity_noise > 0:
                 velocities = velocities + noise.normal(0.0, c.velocity_noise, velocities.shape)
-        return obs_layout.encode(self.spec, observed, fire_below, teammates, fires, velocities)
+        roles = np.arange(n) / max(n - 1, 1) if self.config.observe_role else None
+        return obs_layout.encode(self.spec, observed, fire_below, teammates, fires, velocities, roles)
 
     @property
     def fires_seen(self) -> int:

@@ -101,7 +101,8 @@ def network_env(config: TrainConfig, spec: ObservationSpec | None = None) -> Any
     if spec is not None:
         return SpacesVecEnv(spec.size, config.num_drones)
     _, task, _ = build_configs(config.scenario, config.env_kwargs())
-    return SpacesVecEnv(observation_size(task.max_visible_fires, task.observe_velocity), config.num_drones)
+    size = observation_size(task.max_visible_fires, task.observe_velocity, task.observe_role)
+    return SpacesVecEnv(size, config.num_drones)
 
 
 def make_vec_env(config: TrainConfig, *, curriculum: Any = None) -> Any:
