@@ -377,3 +377,36 @@ def test_the_predictor_pays_team_proximity_only_where_the_drone_will_be_nearest(
     np.testing.assert_allclose(team.reward_predictor(alone, stay), paper.reward_predictor(alone, stay))
     blind = encode(spec, drone, np.zeros(1), drone + 2.0, np.zeros((1, 0, 3)))
     np.testing.assert_allclose(team.reward_predictor(blind, stay), paper.reward_predictor(blind, stay))
+
+
+def test_team_watch_pays_every_fire_watching_term_only_to_the_nearest_drone():
+    distances = np.array([3.0, 1.0, 1.2])  # all three within the lateral range; drone 1 nearest
+    sideways = np.tile([5.5, 6.3, 3.0], (3, 1))  # 0.8 m across the line to the fire, each
+    step = inputs(3, distance_to_fire=distances, positions=sideways)
+    paper = model(3).compute(step)[1]
+    watch = model(3, team_watch=True).compute(step)[1]
+    for name in ("proximity", "lateral", "optimal"):
+        np.testing.assert_allclose(watch[name], [0.0, paper[name][1], 0.0], err_msg=name)
+    assert paper["lateral"][2] > 0 and paper["optimal"][2] > 0 and paper["lateral"][1] > 0
+    for name in TERMS:  # what a drone earns by anything else is the paper's
+        if name not in ("proximity", "lateral", "optimal"):
+            np.testing.assert_array_equal(watch[name], paper[name], err_msg=name)
+    alone = model(1, team_watch=True).compute(inputs(1, distance_to_fire=np.array([1.0])))[1]
+    assert alone["optimal"][0] == pytest.approx(RewardConfig().optimal_bonus)
+
+
+def test_the_predictor_pays_team_watch_only_where_the_drone_will_be_nearest(make_env):
+    paper = make_env(6, observe_velocity=False)
+    watch = make_env(6, observe_velocity=False, team_watch=True)
+    spec = watch.observation_spec
+    fire = np.array([[[10.0, 5.0, 5.0]]])
+    radius = spec.fire_radius + spec.box_half_extent
+    drone = np.array([[10.0 - radius - 1.0, 5.0, 3.0]])  # at d*: proximity's peak and the optimal bonus
+    mate = np.array([[10.0 + radius + 0.2, 5.0, 3.0]])  # nearer the fire than the drone
+    obs = encode(spec, drone, np.zeros(1), mate, fire)
+    stay = np.zeros((1, 3))
+    config = RewardConfig()
+    expected = paper.reward_predictor(obs, stay)[0] - config.proximity_weight - config.optimal_bonus
+    assert watch.reward_predictor(obs, stay)[0] == pytest.approx(expected)
+    far = encode(spec, drone, np.zeros(1), mate + np.array([[3.0, 0, 0]]), fire)  # the drone is nearest
+    np.testing.assert_allclose(watch.reward_predictor(far, stay), paper.reward_predictor(far, stay))

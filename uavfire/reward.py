@@ -134,6 +134,10 @@ class RewardConfig:
     """Beyond the paper: the proximity term paid once a step, to the drone nearest a fire (the
     lowest index on a tie), and none of it to the others, so that a second drone gains nothing
     by holding station beside the first.  False: every drone's own proximity (the paper's)."""
+    team_watch: bool = False
+    """Beyond the paper: every fire-watching term — proximity, optimal distance and lateral
+    patrol — paid once a step, to the drone nearest a fire (as ``team_proximity`` pays the
+    first), so that the others earn only by what else they do (fresh cells, moving)."""
 
     def __post_init__(self) -> None:
         disabled = self.disabled_rewards
@@ -169,6 +173,7 @@ class RewardConfig:
                 "normalize_after": Integer(0),
                 "normalize_center": Flag(),
                 "team_proximity": Flag(),
+                "team_watch": Flag(),
                 "regeneration_rate": PROBABILITY,
                 "cell_size": Number(0.05, 10.0),  # the 20 x 10 m floor in 80,000 cells at most
                 "energy_ema": Number(0.0, 1.0, low_open=True),
@@ -313,8 +318,10 @@ class RewardModel:
         distance = step.distance_to_fire
 
         proximity = self.proximity_raw(distance, step.safety_margin)
-        if c.team_proximity and n > 1:
-            proximity = np.where(np.arange(n) == np.argmin(distance), proximity, 0.0)
+        watcher = None  # with team_proximity / team_watch: the drone nearest a fire
+        if (c.team_proximity or c.team_watch) and n > 1:
+            watcher = np.arange(n) == np.argmin(distance)
+            proximity = np.where(watcher, proximity, 0.0)
         self.grid.regenerate()
         exploration = self.grid.visit(self.grid.cells(step.positions))
         change = ((step.actions - self.previous_actions) ** 2).sum(axis=1)
@@ -356,6 +363,9 @@ class RewardModel:
             "optimal": c.optimal_bonus * (np.abs(distance - c.optimal_distance) <= c.optimal_tolerance),
             "collision": -c.collision_penalty * step.collided.astype(np.float64),
         }
+        if c.team_watch and watcher is not None:
+            for name in ("lateral", "optimal"):
+                terms[name] = np.where(watcher, terms[name], 0.0)
         zero = np.zeros(n)
         terms = {
             name: (value.astype(np.float64, copy=False) if name == "collision" or c.enabled(name) else zero)
@@ -461,14 +471,17 @@ class ImmediateRewardPredictor:
         prox = proximity_shape(
             distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
         )
-        if c.team_proximity:  # paid only if this drone will be the team's nearest
-            prox = np.where(distance <= self._teammate_distance(seen), prox, 0.0)
+        watching = np.ones(len(after), dtype=bool)  # the fire-watching terms are this drone's
+        if c.team_proximity or c.team_watch:  # only if this drone will be the team's nearest
+            watching = distance <= self._teammate_distance(seen)
+            prox = np.where(watching, prox, 0.0)
         moved = row_norms(step)
         score = np.zeros(len(after))
         if c.enabled("proximity"):
             score += c.proximity_weight * prox
         if c.enabled("optimal"):
-            score += c.optimal_bonus * (np.abs(distance - c.optimal_distance) <= c.optimal_tolerance)
+            optimal = np.abs(distance - c.optimal_distance) <= c.optimal_tolerance
+            score += c.optimal_bonus * (optimal & watching if c.team_watch else optimal)
         if c.enabled("movement"):
             score += c.movement_bonus * (moved > c.movement_threshold)
         if c.enabled("stationary"):
