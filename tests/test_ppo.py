@@ -56,7 +56,7 @@ def test_the_policy_flies_the_modules_mean_clipped(tmp_path: Path):
         next(p for n, p in module.named_parameters() if n.startswith("pi.") and n.endswith("bias"))[:3] = 3.0
     save_policy(tmp_path / "policy.pt", module, config, PPOSettings().to_dict())
     team, policy_file = load_policy(tmp_path / "policy.pt", 6)
-    assert policy_file.config == config and policy_file.ppo["lr"] == PPOSettings().lr
+    assert policy_file.recipe == config and policy_file.ppo["lr"] == PPOSettings().lr
     obs = np.random.default_rng(1).uniform(0, 1, (5, size)).astype(np.float32)
     with torch.no_grad():
         inputs = module.forward_inference({"obs": torch.as_tensor(obs)})["action_dist_inputs"].numpy()

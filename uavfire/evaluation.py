@@ -137,7 +137,7 @@ def rllib_policy(
     from uavfire.models.rllib import load_policy
 
     team, policy_file = load_policy(path, scenario)
-    overrides = config_env_overrides(policy_file.config)
+    overrides = config_env_overrides(policy_file.recipe)
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     return _always(team), overrides

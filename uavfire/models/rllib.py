@@ -107,7 +107,7 @@ class PolicyFile:
     """An RLlib policy file, read (:meth:`read`)."""
 
     path: Path
-    config: TrainConfig
+    recipe: TrainConfig
     """The config of the run that trained it (its env settings and network widths)."""
     ppo: dict[str, Any]
     """The PPO settings it was trained with (as stored; for the record)."""
@@ -149,7 +149,7 @@ class PolicyFile:
     def module(self, observation_size: int) -> Any:
         """The RLModule rebuilt (:func:`module_spec`) with the stored tensors, in eval mode;
         tensors that do not fit the config's network are ``InputFileError``."""
-        module = module_spec(self.config, observation_size).build()
+        module = module_spec(self.recipe, observation_size).build()
         try:
             module.load_state_dict(self.state)
         except (RuntimeError, KeyError) as error:
@@ -185,9 +185,9 @@ def load_policy(
     from uavfire.models.files import network_env
 
     policy_file = PolicyFile.read(path)
-    if scenario is not None and policy_file.config.scenario != scenario:
+    if scenario is not None and policy_file.recipe.scenario != scenario:
         raise ValueError(
-            f"policy {str(path)!r} was trained on scenario {policy_file.config.scenario}, not {scenario}"
+            f"policy {str(path)!r} was trained on scenario {policy_file.recipe.scenario}, not {scenario}"
         )
-    size = network_env(policy_file.config).observation_space.shape[0]
+    size = network_env(policy_file.recipe).observation_space.shape[0]
     return DeterministicPolicy(policy_file.module(size)), policy_file
