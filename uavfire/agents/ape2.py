@@ -473,7 +473,7 @@ class APE2TD3(TD3):
         self.candidate_scorer = candidate_scorer
         self.geometry = geometry
         self._previous_actions: np.ndarray | None = None
-        self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
+        self.loss_totals = self._no_losses()
         self.lean = bool(lean)
         self._lean_update = None
         self.overlap: Any = None
@@ -649,9 +649,16 @@ class APE2TD3(TD3):
         """Mean actor and critic loss since the last call (NaN when no update ran)."""
         if self.overlap is not None:
             return self.overlap.take_losses()
-        out = {
+        return {
             name: (total / count if count else float("nan"))
-            for name, (total, count) in self.loss_totals.items()
+            for name, (total, count) in self.take_loss_totals().items()
         }
-        self.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
-        return out
+
+    def take_loss_totals(self) -> dict[str, list]:
+        """``loss_totals`` (each loss's [sum, gradient steps]) since the last call, then zero."""
+        totals, self.loss_totals = self.loss_totals, self._no_losses()
+        return totals
+
+    @staticmethod
+    def _no_losses() -> dict[str, list]:
+        return {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}

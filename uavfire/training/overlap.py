@@ -302,11 +302,11 @@ def _serve(conn: Any, weights: Any, losses: Any, counters: Any, layout: dict[str
             store(*message[2:])
             if steps:
                 model.train(gradient_steps=steps, batch_size=model.batch_size)
+                taken = model.take_loss_totals()
                 for i, name in enumerate(("actor_loss", "critic_loss")):
-                    total, count = model.loss_totals[name]
+                    total, count = taken[name]
                     totals[2 * i] += total
                     totals[2 * i + 1] += count
-                model.loss_totals = {"actor_loss": [0.0, 0], "critic_loss": [0.0, 0]}
                 counters[1] += steps
             if not conn.poll():
                 publish()
