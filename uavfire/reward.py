@@ -471,8 +471,8 @@ class ImmediateRewardPredictor:
         prox = proximity_shape(
             distance, self.safety_margin, c.optimal_distance, c.proximity_sigma, c.danger_penalty
         )
-        watching = np.ones(len(after), dtype=bool)  # the fire-watching terms are this drone's
-        if c.team_proximity or c.team_watch:  # only if this drone will be the team's nearest
+        watching = None  # with team_proximity / team_watch: where this drone will be the nearest
+        if c.team_proximity or c.team_watch:
             watching = distance <= self._teammate_distance(seen)
             prox = np.where(watching, prox, 0.0)
         moved = row_norms(step)

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import io
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uavfire.fileio import InputFileError, read_input_bytes
+from uavfire.fileio import InputFileError, atomic_write_bytes, read_input_bytes
 from uavfire.models.config import TrainConfig, from_mapping, with_legacy_fields
 
 LEARNER = "rllib-ppo"
@@ -82,8 +81,6 @@ def save_policy(path: str | Path, module: Any, config: TrainConfig, ppo: dict[st
     through a temporary file and a rename (a reader sees the old file or the new one)."""
     import torch
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     data = {
         "format": FORMAT,
         "learner": LEARNER,
@@ -91,15 +88,10 @@ def save_policy(path: str | Path, module: Any, config: TrainConfig, ppo: dict[st
         "ppo": dict(ppo),
         "state": {name: tensor.detach().cpu().clone() for name, tensor in module.state_dict().items()},
     }
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as file:
-            torch.save(data, file)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    buffer = io.BytesIO()
+    torch.save(data, buffer)
+    atomic_write_bytes(path, buffer.getvalue())
+    return Path(path)
 
 
 @dataclass(frozen=True)
