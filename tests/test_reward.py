@@ -410,3 +410,71 @@ def test_the_predictor_pays_team_watch_only_where_the_drone_will_be_nearest(make
     assert watch.reward_predictor(obs, stay)[0] == pytest.approx(expected)
     far = encode(spec, drone, np.zeros(1), mate + np.array([[3.0, 0, 0]]), fire)  # the drone is nearest
     np.testing.assert_allclose(watch.reward_predictor(far, stay), paper.reward_predictor(far, stay))
+
+
+def test_team_roles_pays_the_watching_terms_to_drone_0_and_only_the_danger_ramp_to_scouts():
+    distances = np.array([1.0, 0.1, 3.0])  # drone 1 inside the 0.5 m margin, drone 2 in lateral range
+    sideways = np.tile([5.5, 6.3, 3.0], (3, 1))
+    step = inputs(3, distance_to_fire=distances, positions=sideways)
+    paper = model(3).compute(step)[1]
+    roles = model(3, team_roles=True).compute(step)[1]
+    for name in ("proximity", "lateral", "optimal"):
+        assert roles[name][0] == pytest.approx(paper[name][0]), name
+        assert roles[name][2] == 0.0, name
+    assert paper["lateral"][2] > 0 and paper["proximity"][2] > 0
+    # the scout inside the margin pays the danger ramp, (0.5 - 0.1) / 0.5 of the danger penalty
+    config = RewardConfig()
+    assert roles["proximity"][1] == pytest.approx(-config.proximity_weight * config.danger_penalty * 0.8)
+    assert roles["optimal"][1] == 0.0 and roles["lateral"][1] == 0.0
+    for name in TERMS:
+        if name not in ("proximity", "lateral", "optimal"):
+            np.testing.assert_array_equal(roles[name], paper[name], err_msg=name)
+    # a drone alone is its own watcher
+    alone = model(1, team_roles=True).compute(inputs(1, distance_to_fire=np.array([1.0])))[1]
+    assert alone["proximity"][0] == pytest.approx(config.proximity_weight)
+
+
+def test_team_roles_needs_the_role_input_and_excludes_the_distance_watchers(make_env):
+    with pytest.raises(ValueError, match="observe_role=true"):
+        make_env(6, team_roles=True)
+    for other in ("team_proximity", "team_watch"):
+        with pytest.raises(ValueError, match="set only one of the three"):
+            RewardConfig(team_roles=True, **{other: True})
+    with pytest.raises(ValueError, match="team_roles"):
+        RewardConfig(team_roles="yes")
+
+
+def test_the_predictor_and_ape2_give_team_roles_scouts_their_part(make_env):
+    """Under ``team_roles`` the predictor pays a scout no proximity or optimal bonus (the
+    danger ramp still), drone 0 the paper's; APE2 keeps a scout's search candidates while a
+    fire is known and drops drone 0's."""
+    from uavfire.agents.ape2 import search_candidates
+
+    paper = make_env(6, observe_velocity=False, observe_role=True)
+    roles = make_env(6, observe_velocity=False, observe_role=True, team_roles=True)
+    spec = roles.observation_spec
+    fire = np.array([[[10.0, 5.0, 5.0]]] * 2)
+    radius = spec.fire_radius + spec.box_half_extent
+    drones = np.array([[10.0 - radius - 1.0, 5.0, 3.0], [10.0 + radius + 1.0, 5.0, 3.0]])  # both at d*
+    obs = encode(spec, drones, np.zeros(2), drones[::-1], fire, roles=np.array([0.0, 1.0]))
+    stay = np.zeros((2, 3))
+    config = RewardConfig()
+    expected = paper.reward_predictor(obs, stay)
+    got = roles.reward_predictor(obs, stay)
+    assert got[0] == pytest.approx(expected[0])
+    assert got[1] == pytest.approx(expected[1] - config.proximity_weight - config.optimal_bonus)
+    inside = drones.copy()
+    inside[1, 0] = 10.0 + radius + 0.1  # the scout 0.1 m from the surface: the danger ramp
+    obs_inside = encode(spec, inside, np.zeros(2), inside[::-1], fire, roles=np.array([0.0, 1.0]))
+    # inside the margin the scout loses the Gaussian and keeps the ramp (no optimal bonus at 0.1 m)
+    gaussian = np.exp(-((0.1 - config.optimal_distance) ** 2) / (2 * config.proximity_sigma**2))
+    np.testing.assert_allclose(
+        roles.reward_predictor(obs_inside, stay)[1],
+        paper.reward_predictor(obs_inside, stay)[1] - config.proximity_weight * gaussian,
+        atol=1e-5,  # the observation's float32 positions
+    )
+    assert roles.reward_predictor(obs_inside, stay)[1] < got[1]
+    _, valid = search_candidates(obs, roles.reward_predictor)
+    np.testing.assert_array_equal(valid, [False, True])
+    _, valid = search_candidates(obs, paper.reward_predictor)
+    np.testing.assert_array_equal(valid, [False, False])

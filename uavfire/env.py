@@ -93,7 +93,7 @@ from pettingzoo import ParallelEnv
 from uavfire import observation as obs_layout
 from uavfire.dynamics import load_dynamics
 from uavfire.front import FireFront
-from uavfire.reward import RewardConfig, reward_fields
+from uavfire.reward import ROLES_NEED_ROLE_INPUT, RewardConfig, reward_fields
 from uavfire.scenarios import ARENA_SIZE, SCENARIOS, Scenario, get_scenario, scenario_fields
 from uavfire.scene import ArenaPhysics, SceneSpec
 from uavfire.task import FireMonitoringTask, TaskConfig, action_array, front_grid_shape, task_fields
@@ -131,6 +131,8 @@ def build_configs(scenario: int, overrides: dict[str, Any]) -> tuple[Scenario, T
     layout = get_scenario(scenario).with_overrides(**scenario_overrides)
     config = TaskConfig(**task_overrides)
     reward = RewardConfig(**reward_overrides)
+    if reward.team_roles and not config.observe_role:
+        raise ValueError(ROLES_NEED_ROLE_INPUT)
     if layout.spread == "front":
         cells = int(np.prod(front_grid_shape(ARENA_SIZE)))
         if "fire_pool_size" in task_overrides and config.fire_pool_size != cells:

@@ -138,6 +138,13 @@ class RewardConfig:
     """Beyond the paper: every fire-watching term — proximity, optimal distance and lateral
     patrol — paid once a step, to the drone nearest a fire (as ``team_proximity`` pays the
     first), so that the others earn only by what else they do (fresh cells, moving)."""
+    team_roles: bool = False
+    """Beyond the paper: fixed parts.  Drone 0 is the watcher, paid every fire-watching term
+    (proximity, optimal distance, lateral patrol); the others are scouts, paid none of them
+    but the proximity's danger ramp inside the safety margin, so that they earn by fresh
+    cells and moving while they keep clear of the fire.  Needs the role input
+    (``observe_role``): a shared policy has to know which part it flies.  Excludes
+    ``team_proximity`` and ``team_watch`` (they choose the watcher by distance)."""
 
     def __post_init__(self) -> None:
         disabled = self.disabled_rewards
@@ -174,6 +181,7 @@ class RewardConfig:
                 "normalize_center": Flag(),
                 "team_proximity": Flag(),
                 "team_watch": Flag(),
+                "team_roles": Flag(),
                 "regeneration_rate": PROBABILITY,
                 "cell_size": Number(0.05, 10.0),  # the 20 x 10 m floor in 80,000 cells at most
                 "energy_ema": Number(0.0, 1.0, low_open=True),
@@ -184,6 +192,11 @@ class RewardConfig:
             }
         )
         check_fields(self, rules)
+        if self.team_roles and (self.team_proximity or self.team_watch):
+            raise ValueError(
+                "team_roles fixes the watcher (drone 0); it cannot be combined with team_proximity "
+                "or team_watch, which choose it by distance: set only one of the three"
+            )
 
     def enabled(self, name: str) -> bool:
         return name not in self.disabled_rewards
@@ -191,6 +204,19 @@ class RewardConfig:
     def safety_margin(self, level: int) -> float:
         """Paper: base_margin + max(0, 5 − c)·0.1, c the curriculum level 1…5."""
         return self.base_margin + max(0, LAST_CURRICULUM_LEVEL - level) * self.curriculum_step
+
+
+ROLES_NEED_ROLE_INPUT = (
+    "team_roles pays drone 0 and the others differently: it needs the role input, observe_role=true"
+)
+
+
+def scouts(seen: DecodedObservation) -> np.ndarray:
+    """(B,) bool: the rows that are ``team_roles``' scouts, every drone but drone 0 (its role
+    entry above 0); all False without the role input."""
+    if seen.role is None:
+        return np.zeros(len(seen.position), dtype=bool)
+    return seen.role > 0
 
 
 def reward_fields() -> tuple[str, ...]:
@@ -322,6 +348,10 @@ class RewardModel:
         if (c.team_proximity or c.team_watch) and n > 1:
             watcher = np.arange(n) == np.argmin(distance)
             proximity = np.where(watcher, proximity, 0.0)
+        elif c.team_roles and n > 1:
+            watcher = np.arange(n) == 0
+            danger = -c.danger_penalty * danger_ramp(distance, step.safety_margin)
+            proximity = np.where(watcher, proximity, danger)
         self.grid.regenerate()
         exploration = self.grid.visit(self.grid.cells(step.positions))
         change = ((step.actions - self.previous_actions) ** 2).sum(axis=1)
@@ -363,7 +393,7 @@ class RewardModel:
             "optimal": c.optimal_bonus * (np.abs(distance - c.optimal_distance) <= c.optimal_tolerance),
             "collision": -c.collision_penalty * step.collided.astype(np.float64),
         }
-        if c.team_watch and watcher is not None:
+        if (c.team_watch or c.team_roles) and watcher is not None:
             for name in ("lateral", "optimal"):
                 terms[name] = np.where(watcher, terms[name], 0.0)
         zero = np.zeros(n)
@@ -383,6 +413,12 @@ class RewardModel:
         self.normalizer.load_state_dict(state["normalizer"])
 
 
+def danger_ramp(distance: np.ndarray, margin: float) -> np.ndarray:
+    """(margin − d) / margin inside the safety margin, 0 outside (and everywhere at margin 0)."""
+    finite = np.where(np.isfinite(distance), distance, 1e6)
+    return np.maximum((margin - finite) / margin, 0.0) if margin > 0 else np.zeros_like(finite)
+
+
 def proximity_shape(
     distance: np.ndarray, margin: float, optimal: float, sigma: float, danger: float
 ) -> np.ndarray:
@@ -390,8 +426,7 @@ def proximity_shape(
     distance = np.asarray(distance, dtype=np.float64)
     finite = np.where(np.isfinite(distance), distance, 1e6)
     gaussian = np.exp(-((finite - optimal) ** 2) / (2.0 * sigma**2))
-    inside = np.maximum((margin - finite) / margin, 0.0) if margin > 0 else 0.0  # np.clip(·, 0, None)
-    return gaussian - danger * inside
+    return gaussian - danger * danger_ramp(finite, margin)
 
 
 @dataclass
@@ -433,6 +468,8 @@ class ImmediateRewardPredictor:
         self.max_vertical_acceleration = spec.max_vertical_acceleration  # m/s²
         self.observe_velocity = spec.observe_velocity
         self.geofence = spec.geofence  # the controller fences the faces: only fires can be overrun
+        if self.config.team_roles and not spec.observe_role:
+            raise ValueError(ROLES_NEED_ROLE_INPUT)
 
     STOP_MARGIN = 0.25  # m: the lag model is approximate; keep a box-width's quarter spare
 
@@ -475,13 +512,19 @@ class ImmediateRewardPredictor:
         if c.team_proximity or c.team_watch:
             watching = distance <= self._teammate_distance(seen)
             prox = np.where(watching, prox, 0.0)
+        elif c.team_roles:
+            watching = ~scouts(seen)
+            danger = -c.danger_penalty * danger_ramp(distance, self.safety_margin)
+            prox = np.where(watching, prox, danger)
         moved = row_norms(step)
         score = np.zeros(len(after))
         if c.enabled("proximity"):
             score += c.proximity_weight * prox
         if c.enabled("optimal"):
             optimal = np.abs(distance - c.optimal_distance) <= c.optimal_tolerance
-            score += c.optimal_bonus * (optimal & watching if c.team_watch else optimal)
+            if watching is not None and not c.team_proximity:  # team_watch, team_roles
+                optimal &= watching
+            score += c.optimal_bonus * optimal
         if c.enabled("movement"):
             score += c.movement_bonus * (moved > c.movement_threshold)
         if c.enabled("stationary"):

@@ -42,6 +42,7 @@ from stable_baselines3.td3.policies import TD3Policy
 
 from uavfire.agents.lean_td3 import LeanMLP, lean_train
 from uavfire.observation import decode
+from uavfire.reward import scouts
 
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 SELECTIONS = ("actor", "ape2")
@@ -158,13 +159,15 @@ def heuristic_candidates(
 def search_candidates(
     observations: np.ndarray, geometry: Any, seen: Any = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Search candidates (B, 4, 3) and their validity (B,) (True while no fire is known).
+    """Search candidates (B, 4, 3) and their validity (B,) (True while no fire is known, and
+    always for a scout of ``team_roles``).
 
     At ``SEARCH_COMMAND`` horizontally: toward the arena's centre, round it counter-clockwise
     and clockwise (an orbit of the centre at the drone's distance), and straight away from the
     nearest teammate (round the centre when alone).  Altitude is held, except within
     ``SEARCH_ALTITUDE_BAND`` of the floor or the ceiling, out of which it climbs or sinks.
-    ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec`` and ``step_length``); ``seen``
+    ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec``, ``step_length`` and reward
+    ``config``); ``seen``
     the observations already decoded, if they are."""
     seen = decode(geometry.spec, observations) if seen is None else seen
     arena = np.asarray(geometry.spec.arena_size, dtype=np.float64)
@@ -182,7 +185,10 @@ def search_candidates(
     step_z = float(np.asarray(geometry.step_length, dtype=np.float64)[2])
     vertical = np.clip((target - position[:, 2]) / step_z, -1.0, 1.0)
     candidates = np.concatenate([planar, np.repeat(vertical[:, None, None], NUM_SEARCH, axis=1)], axis=2)
-    return candidates, ~seen.fire_known
+    searching = ~seen.fire_known
+    if getattr(geometry.config, "team_roles", False):
+        searching |= scouts(seen)  # a scout searches on while the watcher holds the fire
+    return candidates, searching
 
 
 def build_candidates(
