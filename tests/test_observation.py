@@ -139,3 +139,73 @@ def test_a_model_of_a_role_recipe_sees_the_role(tmp_path):
     config = TrainConfig(scenario=6, net_arch=(8, 8), env_overrides={"observe_role": True})
     model = build_model(config, network_env(config), buffer_size=1)
     assert model.actor.mu[0].in_features == 62 == model.critic.qf0[0].in_features - 3
+
+
+# ----------------------------------------------------------------- the coverage input
+def test_coverage_sectors_average_the_cells_in_each_sector_within_range():
+    # cells at 1 m along +x, +y and -x of the drone at (5, 5); one beyond the range at +y
+    cell_x = np.array([6.0, 5.0, 4.0, 5.0, 7.0])
+    cell_y = np.array([5.2, 6.0, 5.0, 5.0 + obs_layout.COVERAGE_RANGE + 0.1, 5.3])
+    values = np.array([0.2, 0.5, 1.0, 0.0, 0.6])
+    sectors = obs_layout.coverage_sectors(np.array([[5.0, 5.0, 3.0]]), cell_x, cell_y, values)
+    expected = np.zeros(obs_layout.COVERAGE_SECTORS)
+    expected[0] = (0.2 + 0.6) / 2  # both within 45° of +x
+    expected[2] = 0.5  # +y is the start of the third sector (90°); the far cell is out of range
+    expected[4] = 1.0  # -x: 180°
+    np.testing.assert_allclose(sectors[0], expected)
+
+
+def test_the_coverage_input_sits_before_the_role_and_follows_the_flown_cells(make_env):
+    plain = make_env(6, seed=2, observe_velocity=True, observe_role=True)
+    cover = make_env(6, seed=2, observe_velocity=True, observe_role=True, observe_coverage=True)
+    spec = cover.observation_spec
+    assert spec.size == plain.observation_spec.size + obs_layout.COVERAGE_SECTORS == 70
+    with_cover, _ = cover.reset()
+    without, _ = plain.reset()
+    np.testing.assert_array_equal(with_cover[:, :61], without[:, :61])
+    np.testing.assert_array_equal(with_cover[:, -1], without[:, -1])  # the role stays last
+    assert np.all(decode(spec, with_cover).coverage == 1.0)  # nothing flown over at reset
+    for _ in range(6):  # along +y, away from the central fire
+        with_cover, *_ = cover.step(np.tile([[0.0, 0.7, 0.0]], (2, 1)))
+        without, *_ = plain.step(np.tile([[0.0, 0.7, 0.0]], (2, 1)))
+    np.testing.assert_array_equal(with_cover[:, :61], without[:, :61])
+    seen = decode(spec, with_cover)
+    behind = seen.coverage[:, 5:7].min(axis=1)  # the sectors down the flown track (225°–315°)
+    ahead = seen.coverage[:, 0]
+    assert np.all(behind < 1.0) and np.all(ahead == 1.0)
+    # the decoded coverage is what the reward's grid holds around each drone
+    task = cover.task
+    expected = obs_layout.coverage_sectors(
+        seen.position, task._cell_x, task._cell_y, task.reward.grid.values.ravel()
+    )
+    np.testing.assert_allclose(seen.coverage, expected, atol=1e-6)
+
+
+def test_the_coverage_input_encodes_is_needed_and_is_off_in_old_specs(make_env):
+    spec = make_env(6, observe_coverage=True).observation_spec
+    positions = np.array([[3.0, 3.0, 3.0], [9.0, 5.0, 3.0]])
+    with pytest.raises(ValueError, match="pass coverage"):
+        encode(spec, positions, np.zeros(2), positions[::-1], np.zeros((2, 0, 3)))
+    stored = {k: v for k, v in spec.to_dict().items() if k != "observe_coverage"}
+    old = ObservationSpec.from_dict(stored)
+    assert not old.observe_coverage and old.size == spec.size - obs_layout.COVERAGE_SECTORS
+    assert spec.differences(old) == ["observe_coverage: True vs False"]
+
+
+def test_ape2_steers_a_searching_drone_for_its_freshest_sectors(make_env):
+    from uavfire.agents.ape2 import NUM_FRONTIER, NUM_SEARCH, APE2Settings, search_candidates, search_count
+
+    env = make_env(6, observe_coverage=True)
+    spec, predictor = env.observation_spec, env.reward_predictor
+    positions = np.array([[5.0, 5.0, 3.0]])
+    coverage = np.array([[0.1, 0.2, 0.9, 0.3, 0.0, 0.95, 0.1, 0.2]])
+    obs = encode(spec, positions, np.zeros(1), positions + 3.0, np.zeros((1, 0, 3)), coverage=coverage)
+    candidates, searching = search_candidates(obs, predictor)
+    assert search_count(spec) == NUM_SEARCH + NUM_FRONTIER == candidates.shape[1] and searching.all()
+    for k, sector in enumerate((5, 2)):  # the freshest first
+        angle = (sector + 0.5) * np.pi / 4
+        planar = candidates[0, NUM_SEARCH + k, :2]
+        np.testing.assert_allclose(planar / np.linalg.norm(planar), [np.cos(angle), np.sin(angle)], atol=1e-6)
+    families = APE2Settings().families(noisy=False, search=search_count(spec))
+    assert (families == 4).sum() == NUM_SEARCH + NUM_FRONTIER
+    assert search_count(make_env(6).observation_spec) == NUM_SEARCH

@@ -16,7 +16,12 @@ the zeros of entries 7–9.
 
 With ``observe_velocity=True`` (an extension, off by default: the paper's drones have no
 inertia, ours do) three entries follow: own velocity / top speed, mapped to [0, 1] by
-(v / v_max + 1) / 2.  With ``observe_role=True`` (an extension, off by default) one entry
+(v / v_max + 1) / 2.  With ``observe_coverage=True`` (an extension, off by default) eight
+entries follow those: the mean exploration value (the reward's regenerating cell values, in
+[0, 1]: 1 for a cell not flown over, 0 just after) of the grid cells within
+``COVERAGE_RANGE`` of the drone in each 45° sector around it, counter-clockwise from +x (0 for
+a sector with no cell inside the arena), a map of where fresh cells lie that lets a policy
+with no memory sweep.  With ``observe_role=True`` (an extension, off by default) one entry
 comes last: the drone's index in the team / (N − 1) (0 for a drone alone), which lets drones
 that share one policy take different parts.
 
@@ -48,6 +53,10 @@ BASE_SIZE = 10
 FIRE_SLOT_SIZE = 4
 FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
+COVERAGE_SECTORS = 8
+"""Sectors of the coverage input (45° each)."""
+COVERAGE_RANGE = 5.0
+"""m: the coverage input's reach, a stopping distance and a few lanes of the 1.5 m view."""
 ROLE_SIZE = 1
 CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
 """The curriculum's levels, easiest first; the safety margin narrows with each."""
@@ -58,11 +67,15 @@ _FIELD_RULES = {"tuple": ListOf(ANY, max_length=16), "bool": Flag(), "int": Inte
 
 
 def observation_size(
-    max_visible_fires: int, observe_velocity: bool = False, observe_role: bool = False
+    max_visible_fires: int,
+    observe_velocity: bool = False,
+    observe_role: bool = False,
+    observe_coverage: bool = False,
 ) -> int:
     """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12),
-    plus 3 with ``observe_velocity`` and 1 with ``observe_role``."""
+    plus 3 with ``observe_velocity``, 8 with ``observe_coverage`` and 1 with ``observe_role``."""
     extra = (VELOCITY_SIZE if observe_velocity else 0) + (ROLE_SIZE if observe_role else 0)
+    extra += COVERAGE_SECTORS if observe_coverage else 0
     return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + extra
 
 
@@ -92,10 +105,23 @@ class ObservationSpec:
     """The controller fences the arena's faces (only fires can be overrun)."""
     observe_role: bool = False
     """The last entry is the drone's index / (N − 1).  Absent from specs stored before it: off."""
+    observe_coverage: bool = False
+    """Eight coverage entries after the velocity.  Absent from specs stored before it: off."""
 
     @property
     def size(self) -> int:
-        return observation_size(self.max_visible_fires, self.observe_velocity, self.observe_role)
+        return observation_size(
+            self.max_visible_fires, self.observe_velocity, self.observe_role, self.observe_coverage
+        )
+
+    @property
+    def coverage_start(self) -> int:
+        """Index of the first coverage entry (meaningful with ``observe_coverage``)."""
+        return (
+            BASE_SIZE
+            + FIRE_SLOT_SIZE * self.max_visible_fires
+            + (VELOCITY_SIZE if self.observe_velocity else 0)
+        )
 
     @property
     def step_length(self) -> np.ndarray:
@@ -116,8 +142,9 @@ class ObservationSpec:
     def from_dict(cls, data: Any) -> ObservationSpec:
         """The spec of :meth:`to_dict`'s data; anything else is ``ValueError``."""
         names = [f.name for f in dataclasses.fields(cls)]
-        if isinstance(data, dict) and "observe_role" not in data:
-            data = {**data, "observe_role": False}  # a spec stored before the role input
+        for added in ("observe_role", "observe_coverage"):  # specs stored before these inputs
+            if isinstance(data, dict) and added not in data:
+                data = {**data, added: False}
         if not isinstance(data, dict) or sorted(data) != sorted(names):
             keys = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ValueError(f"an observation spec needs exactly the keys {names}, got {keys}")
@@ -173,6 +200,8 @@ class DecodedObservation:
     """(B, 3) own velocity in m/s (None without ``observe_velocity``)."""
     role: np.ndarray | None = None
     """(B,) the drone's index / (N − 1) (None without ``observe_role``)."""
+    coverage: np.ndarray | None = None
+    """(B, 8) mean exploration value per sector (None without ``observe_coverage``)."""
 
 
 def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservation:
@@ -189,6 +218,8 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         top_speed = spec.step_length / spec.control_period
         velocity = (obs[:, start : start + VELOCITY_SIZE] * 2.0 - 1.0) * top_speed
     role = obs[:, spec.size - ROLE_SIZE] if spec.observe_role else None
+    start = spec.coverage_start
+    coverage = obs[:, start : start + COVERAGE_SECTORS] if spec.observe_coverage else None
     return DecodedObservation(
         position=obs[:, OWN_POSITION] * arena,
         fire_below=obs[:, FIRE_BELOW] > 0.5,
@@ -199,6 +230,7 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         fires_known=slots[:, :, 3] > 0.5,
         velocity=velocity,
         role=role,
+        coverage=coverage,
     )
 
 
@@ -210,12 +242,14 @@ def encode(
     fires: np.ndarray,
     velocities: np.ndarray | None = None,
     roles: np.ndarray | None = None,
+    coverage: np.ndarray | None = None,
 ) -> np.ndarray:
     """The team's observations (N, ``spec.size``) float32 from, per drone: its position (N, 3),
     fire-below flag (N,), nearest teammate's position (N, 3), the known fires' centres nearest
     first (N, k, 3) with k ≤ ``max_visible_fires`` (k = 0: none known) and, with
-    ``observe_velocity``, its velocity (N, 3) m/s and, with ``observe_role``, its role (N,)
-    in [0, 1].  Positions are clipped into the arena."""
+    ``observe_velocity``, its velocity (N, 3) m/s, with ``observe_role``, its role (N,)
+    in [0, 1] and, with ``observe_coverage``, its sectors' coverage (N, 8) in [0, 1]
+    (:func:`coverage_sectors`).  Positions are clipped into the arena."""
     arena = np.asarray(spec.arena_size, dtype=np.float64)
     n = len(positions)
     obs = np.zeros((n, spec.size), dtype=np.float64)
@@ -236,8 +270,30 @@ def encode(
         top_speed = np.asarray(spec.top_speed, dtype=np.float64)
         start = BASE_SIZE + FIRE_SLOT_SIZE * spec.max_visible_fires
         obs[:, start : start + VELOCITY_SIZE] = ((velocities / top_speed + 1.0) / 2.0).clip(0.0, 1.0)
+    if spec.observe_coverage:
+        if coverage is None:
+            raise ValueError("this spec observes coverage: pass coverage")
+        obs[:, spec.coverage_start : spec.coverage_start + COVERAGE_SECTORS] = coverage
     if spec.observe_role:
         if roles is None:
             raise ValueError("this spec observes the role: pass roles")
         obs[:, spec.size - ROLE_SIZE] = roles
     return obs.astype(np.float32)
+
+
+def coverage_sectors(
+    positions: np.ndarray, cell_x: np.ndarray, cell_y: np.ndarray, values: np.ndarray
+) -> np.ndarray:
+    """(N, 8): per drone at ``positions`` (N, ≥2, m), the mean of ``values`` (M,) over the cells
+    centred at (``cell_x``, ``cell_y``) (M,) within ``COVERAGE_RANGE`` in each 45° sector,
+    counter-clockwise from +x; 0 where a sector holds no cell."""
+    dx = cell_x[None, :] - positions[:, 0:1]
+    dy = cell_y[None, :] - positions[:, 1:2]
+    near = dx * dx + dy * dy <= COVERAGE_RANGE**2
+    angle = np.arctan2(dy, dx) % (2 * np.pi)
+    sector = np.minimum((angle / (2 * np.pi / COVERAGE_SECTORS)).astype(int), COVERAGE_SECTORS - 1)
+    rows = np.arange(len(positions))[:, None] * COVERAGE_SECTORS + sector
+    size = len(positions) * COVERAGE_SECTORS
+    total = np.bincount(rows[near], weights=np.broadcast_to(values, near.shape)[near], minlength=size)
+    count = np.bincount(rows[near], minlength=size)
+    return (total / np.maximum(count, 1)).reshape(len(positions), COVERAGE_SECTORS)

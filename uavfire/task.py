@@ -71,6 +71,10 @@ class TaskConfig:
     """Paper: up to 12 fires in the observation."""
     observe_velocity: bool = False
     """Append own velocity (3 entries) to the observation.  Off: the paper's 58 entries."""
+    observe_coverage: bool = False
+    """Append the coverage input (8 entries): the mean exploration value of the cells within
+    5 m in each 45° sector around the drone (``uavfire.observation``), so that a policy with
+    no memory can steer for cells not yet flown over.  Off: the paper's observation."""
     observe_role: bool = False
     """Append the drone's role (1 entry, last): its index in the team / (N − 1), so that drones
     sharing one policy can take different parts.  Off: the paper's observation."""
@@ -115,6 +119,7 @@ class TaskConfig:
                 "max_visible_fires": Integer(1, MAX_FIRES),
                 "observe_velocity": Flag(),
                 "observe_role": Flag(),
+                "observe_coverage": Flag(),
                 "position_noise": Number(0.0, 100.0),  # m
                 "velocity_noise": Number(0.0, 100.0),  # m/s
                 "sensor_range": LENGTH,
@@ -236,6 +241,7 @@ class FireMonitoringTask:
             observe_velocity=bool(config.observe_velocity),
             geofence=config.bounds == "geofence",
             observe_role=bool(config.observe_role),
+            observe_coverage=bool(config.observe_coverage),
         )
         self._noise_rng: np.random.Generator | None = None
         self.predictor = ImmediateRewardPredictor(reward_config, self.spec, self.safety_margin)
@@ -446,7 +452,13 @@ class FireMonitoringTask:
             if velocities is not None and c.velocity_noise > 0:
                 velocities = velocities + noise.normal(0.0, c.velocity_noise, velocities.shape)
         roles = np.arange(n) / max(n - 1, 1) if self.config.observe_role else None
-        return obs_layout.encode(self.spec, observed, fire_below, teammates, fires, velocities, roles)
+        coverage = None
+        if self.config.observe_coverage:
+            values = self.reward.grid.values.ravel()
+            coverage = obs_layout.coverage_sectors(observed, self._cell_x, self._cell_y, values)
+        return obs_layout.encode(
+            self.spec, observed, fire_below, teammates, fires, velocities, roles, coverage
+        )
 
     @property
     def fires_seen(self) -> int:

@@ -68,6 +68,14 @@ SEARCH_ALTITUDE_BAND = 2.0
 """m: a search candidate flying this close to the floor or the ceiling also climbs or sinks
 back out of that band (the edge penalty's margin is 1 m)."""
 NUM_SEARCH = 4
+NUM_FRONTIER = 2
+"""Search candidates added with the coverage input: toward its freshest and next freshest
+sector (:func:`search_candidates`)."""
+
+
+def search_count(spec: Any) -> int:
+    """How many search candidates :func:`search_candidates` builds for observations of ``spec``."""
+    return NUM_SEARCH + (NUM_FRONTIER if getattr(spec, "observe_coverage", False) else 0)
 
 
 @dataclass(frozen=True)
@@ -97,16 +105,17 @@ class APE2Settings:
     def num_candidates(self) -> int:
         return len(self.families(noisy=True))
 
-    def families(self, *, noisy: bool, geometry: bool = True) -> np.ndarray:
+    def families(self, *, noisy: bool, geometry: bool = True, search: int = NUM_SEARCH) -> np.ndarray:
         """The family index (into :data:`FAMILIES`) of each candidate ``build_candidates``
         builds, in its order; ``noisy``: with the noisy copies (a generator was given);
-        ``geometry``: with the heuristic and search candidates (a geometry was given)."""
+        ``geometry``: with the heuristic and search candidates (a geometry was given);
+        ``search``: how many search candidates (:func:`search_count`)."""
         counts = [
             1,
             len(self.action_scales),
             len(self.noise_sigmas) * self.draws_per_sigma if noisy else 0,
             NUM_HEURISTICS if self.heuristics and geometry else 0,
-            NUM_SEARCH if self.search and geometry else 0,
+            search if self.search and geometry else 0,
         ]
         return np.repeat(np.arange(len(FAMILIES)), counts)
 
@@ -159,13 +168,15 @@ def heuristic_candidates(
 def search_candidates(
     observations: np.ndarray, geometry: Any, seen: Any = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Search candidates (B, 4, 3) and their validity (B,) (True while no fire is known, and
-    always for a scout of ``team_roles``).
+    """Search candidates (B, :func:`search_count`, 3) and their validity (B,) (True while no
+    fire is known, and always for a scout of ``team_roles``).
 
     At ``SEARCH_COMMAND`` horizontally: toward the arena's centre, round it counter-clockwise
     and clockwise (an orbit of the centre at the drone's distance), and straight away from the
     nearest teammate (round the centre when alone).  Altitude is held, except within
     ``SEARCH_ALTITUDE_BAND`` of the floor or the ceiling, out of which it climbs or sinks.
+    With the coverage input two more follow: toward the middle of its freshest sector and of
+    the next freshest (the lower sector on a tie).
     ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec``, ``step_length`` and reward
     ``config``); ``seen``
     the observations already decoded, if they are."""
@@ -179,12 +190,17 @@ def search_candidates(
     apart = position[:, :2] - seen.teammate[:, :2]
     spread = np.linalg.norm(apart, axis=1, keepdims=True)
     away = np.where(spread > 1e-6, apart / np.maximum(spread, 1e-9), around)
-    planar = SEARCH_COMMAND * np.stack([toward, around, -around, away], axis=1)  # (B, 4, 2)
+    directions = [toward, around, -around, away]
+    if seen.coverage is not None:
+        order = np.argsort(-seen.coverage, axis=1, kind="stable")[:, :NUM_FRONTIER]
+        angle = (order + 0.5) * (2 * np.pi / seen.coverage.shape[1])
+        directions += [np.stack([np.cos(a), np.sin(a)], axis=1) for a in angle.T]
+    planar = SEARCH_COMMAND * np.stack(directions, axis=1)  # (B, S, 2)
     band = min(SEARCH_ALTITUDE_BAND, arena[2] / 2)
     target = np.clip(position[:, 2], band, arena[2] - band)
     step_z = float(np.asarray(geometry.step_length, dtype=np.float64)[2])
     vertical = np.clip((target - position[:, 2]) / step_z, -1.0, 1.0)
-    candidates = np.concatenate([planar, np.repeat(vertical[:, None, None], NUM_SEARCH, axis=1)], axis=2)
+    candidates = np.concatenate([planar, np.repeat(vertical[:, None, None], len(directions), axis=1)], axis=2)
     searching = ~seen.fire_known
     if getattr(geometry.config, "team_roles", False):
         searching |= scouts(seen)  # a scout searches on while the watcher holds the fire
@@ -223,7 +239,7 @@ def build_candidates(
     if settings.search and geometry is not None:
         search, searching = search_candidates(observations, geometry, seen)
         parts.append(search)
-        masks.append(np.repeat(searching[:, None], NUM_SEARCH, axis=1))
+        masks.append(np.repeat(searching[:, None], search.shape[1], axis=1))
     return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0), np.concatenate(masks, axis=1)
 
 
@@ -384,7 +400,8 @@ def choose_candidates(
         critic, observations, candidates, valid, immediate, previous, settings.energy_coef
     )
     best = np.argmax(scores, axis=1)
-    families = settings.families(noisy=rng is not None, geometry=geometry is not None)
+    search = search_count(geometry.spec) if geometry is not None else NUM_SEARCH
+    families = settings.families(noisy=rng is not None, geometry=geometry is not None, search=search)
     return candidates[np.arange(len(best)), best], families[best]
 
 
