@@ -145,7 +145,7 @@ def test_a_model_of_a_role_recipe_sees_the_role(tmp_path):
 def test_coverage_sectors_average_the_cells_in_each_sector_within_range():
     # cells at 1 m along +x, +y and -x of the drone at (5, 5); one beyond the range at +y
     cell_x = np.array([6.0, 5.0, 4.0, 5.0, 7.0])
-    cell_y = np.array([5.2, 6.0, 5.0, 5.0 + obs_layout.COVERAGE_RANGE + 0.1, 5.3])
+    cell_y = np.array([5.2, 6.0, 5.0, 5.0 + obs_layout.COVERAGE_RANGES[0] + 0.1, 5.3])
     values = np.array([0.2, 0.5, 1.0, 0.0, 0.6])
     sectors = obs_layout.coverage_sectors(np.array([[5.0, 5.0, 3.0]]), cell_x, cell_y, values)
     expected = np.zeros(obs_layout.COVERAGE_SECTORS)
@@ -209,3 +209,42 @@ def test_ape2_steers_a_searching_drone_for_its_freshest_sectors(make_env):
     families = APE2Settings().families(noisy=False, search=search_count(spec))
     assert (families == 4).sum() == NUM_SEARCH + NUM_FRONTIER
     assert search_count(make_env(6).observation_spec) == NUM_SEARCH
+
+
+def test_a_second_coverage_ring_sees_past_the_first_and_steers_a_candidate():
+
+    near, far = obs_layout.COVERAGE_RANGES
+    cell_x = np.array([6.0, 5.0 - (near + 1.0), 5.0, 5.0 + far + 1.0])
+    cell_y = np.array([5.0, 5.0, 5.0 + near, 5.0])
+    values = np.array([0.2, 0.9, 0.4, 1.0])
+    sectors = obs_layout.coverage_sectors(np.array([[5.0, 5.0]]), cell_x, cell_y, values, rings=2)
+    expected = np.zeros(2 * obs_layout.COVERAGE_SECTORS)
+    expected[0] = 0.2  # +x, 1 m: the near ring
+    expected[2] = 0.4  # +y at exactly the near range: still the near ring
+    expected[obs_layout.COVERAGE_SECTORS + 4] = 0.9  # -x, 6 m: the far ring; the cell 16 m away is in neither
+    np.testing.assert_allclose(sectors[0], expected)
+    np.testing.assert_allclose(
+        obs_layout.coverage_sectors(np.array([[5.0, 5.0]]), cell_x, cell_y, values)[0], expected[:8]
+    )
+
+
+def test_two_rings_in_the_env_the_spec_and_ape2(make_env):
+    from uavfire.agents.ape2 import NUM_FRONTIER, NUM_SEARCH, search_candidates, search_count
+
+    env = make_env(6, observe_coverage=True, coverage_rings=2)
+    spec = env.observation_spec
+    assert spec.size == 58 + 16 and spec.coverage_rings == 2
+    obs, _ = env.reset(seed=0)
+    assert decode(spec, obs).coverage.shape == (2, 16)
+    stored = {k: v for k, v in spec.to_dict().items() if k != "coverage_rings"}
+    assert ObservationSpec.from_dict(stored).coverage_rings == 1  # a spec stored before the rings
+    positions = np.array([[5.0, 5.0, 3.0]])
+    coverage = np.zeros((1, 16))
+    coverage[0, 3], coverage[0, 6], coverage[0, 8 + 1] = 0.5, 0.4, 1.0
+    seen = encode(spec, positions, np.zeros(1), positions + 3.0, np.zeros((1, 0, 3)), coverage=coverage)
+    candidates, _ = search_candidates(seen, env.reward_predictor)
+    assert search_count(spec) == NUM_SEARCH + NUM_FRONTIER + 1 == candidates.shape[1]
+    headings = np.arctan2(candidates[0, NUM_SEARCH:, 1], candidates[0, NUM_SEARCH:, 0]) % (2 * np.pi)
+    np.testing.assert_allclose(headings, (np.array([3, 6, 1]) + 0.5) * np.pi / 4, atol=1e-6)
+    with pytest.raises(ValueError, match="coverage_rings"):
+        make_env(6, observe_coverage=True, coverage_rings=3)

@@ -17,12 +17,13 @@ the zeros of entries 7–9.
 With ``observe_velocity=True`` (an extension, off by default: the paper's drones have no
 inertia, ours do) three entries follow: own velocity / top speed, mapped to [0, 1] by
 (v / v_max + 1) / 2.  With ``observe_coverage=True`` (an extension, off by default) eight
-entries follow those: the mean exploration value (the reward's regenerating cell values, in
-[0, 1]: 1 for a cell not flown over, 0 just after) of the grid cells within
-``COVERAGE_RANGE`` of the drone in each 45° sector around it, counter-clockwise from +x (0 for
-a sector with no cell inside the arena), a map of where fresh cells lie that lets a policy
-with no memory sweep.  With ``observe_role=True`` (an extension, off by default) one entry
-comes last: the drone's index in the team / (N − 1) (0 for a drone alone), which lets drones
+entries per ring follow those: the mean exploration value (the reward's regenerating cell
+values, in [0, 1]: 1 for a cell not flown over, 0 just after) of the grid cells in each 45°
+sector around the drone, counter-clockwise from +x (0 for a sector with no cell inside the
+arena), within ``COVERAGE_RANGES[0]`` of it, and with ``coverage_rings=2`` then from there
+to ``COVERAGE_RANGES[1]``: a map of where fresh cells lie that lets a policy with no memory
+sweep.  With ``observe_role=True`` (an extension, off by default) one entry comes last: the
+drone's index in the team / (N − 1) (0 for a drone alone), which lets drones
 that share one policy take different parts.
 
 :class:`ObservationSpec` holds every number needed to turn these floats back into metres and
@@ -55,8 +56,9 @@ FIRST_FIRE_KNOWN = BASE_SIZE + 3
 VELOCITY_SIZE = 3
 COVERAGE_SECTORS = 8
 """Sectors of the coverage input (45° each)."""
-COVERAGE_RANGE = 5.0
-"""m: the coverage input's reach, a stopping distance and a few lanes of the 1.5 m view."""
+COVERAGE_RANGES = (5.0, 15.0)
+"""m: the outer edge of the coverage input's rings: the first a stopping distance and a few
+lanes of the 1.5 m view, the second across the arena's short side and most of its long one."""
 ROLE_SIZE = 1
 CURRICULUM_LEVELS = (1, 2, 3, 4, 5)
 """The curriculum's levels, easiest first; the safety margin narrows with each."""
@@ -71,11 +73,13 @@ def observation_size(
     observe_velocity: bool = False,
     observe_role: bool = False,
     observe_coverage: bool = False,
+    coverage_rings: int = 1,
 ) -> int:
     """Length of one drone's observation: 10 + 4 per fire slot (58 for the paper's 12),
-    plus 3 with ``observe_velocity``, 8 with ``observe_coverage`` and 1 with ``observe_role``."""
+    plus 3 with ``observe_velocity``, 8 per ring with ``observe_coverage`` and 1 with
+    ``observe_role``."""
     extra = (VELOCITY_SIZE if observe_velocity else 0) + (ROLE_SIZE if observe_role else 0)
-    extra += COVERAGE_SECTORS if observe_coverage else 0
+    extra += COVERAGE_SECTORS * coverage_rings if observe_coverage else 0
     return BASE_SIZE + FIRE_SLOT_SIZE * max_visible_fires + extra
 
 
@@ -106,12 +110,18 @@ class ObservationSpec:
     observe_role: bool = False
     """The last entry is the drone's index / (N − 1).  Absent from specs stored before it: off."""
     observe_coverage: bool = False
-    """Eight coverage entries after the velocity.  Absent from specs stored before it: off."""
+    """Eight coverage entries per ring after the velocity.  Absent from specs stored before it: off."""
+    coverage_rings: int = 1
+    """Rings of the coverage input (1 or 2).  Absent from specs stored before it: 1."""
 
     @property
     def size(self) -> int:
         return observation_size(
-            self.max_visible_fires, self.observe_velocity, self.observe_role, self.observe_coverage
+            self.max_visible_fires,
+            self.observe_velocity,
+            self.observe_role,
+            self.observe_coverage,
+            self.coverage_rings,
         )
 
     @property
@@ -142,9 +152,10 @@ class ObservationSpec:
     def from_dict(cls, data: Any) -> ObservationSpec:
         """The spec of :meth:`to_dict`'s data; anything else is ``ValueError``."""
         names = [f.name for f in dataclasses.fields(cls)]
-        for added in ("observe_role", "observe_coverage"):  # specs stored before these inputs
-            if isinstance(data, dict) and added not in data:
-                data = {**data, added: False}
+        added = {"observe_role": False, "observe_coverage": False, "coverage_rings": 1}
+        for name, default in added.items():  # specs stored before these inputs
+            if isinstance(data, dict) and name not in data:
+                data = {**data, name: default}
         if not isinstance(data, dict) or sorted(data) != sorted(names):
             keys = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ValueError(f"an observation spec needs exactly the keys {names}, got {keys}")
@@ -201,7 +212,8 @@ class DecodedObservation:
     role: np.ndarray | None = None
     """(B,) the drone's index / (N − 1) (None without ``observe_role``)."""
     coverage: np.ndarray | None = None
-    """(B, 8) mean exploration value per sector (None without ``observe_coverage``)."""
+    """(B, 8 · rings) mean exploration value per sector, the nearest ring first (None without
+    ``observe_coverage``)."""
 
 
 def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservation:
@@ -219,7 +231,8 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         velocity = (obs[:, start : start + VELOCITY_SIZE] * 2.0 - 1.0) * top_speed
     role = obs[:, spec.size - ROLE_SIZE] if spec.observe_role else None
     start = spec.coverage_start
-    coverage = obs[:, start : start + COVERAGE_SECTORS] if spec.observe_coverage else None
+    width = COVERAGE_SECTORS * spec.coverage_rings
+    coverage = obs[:, start : start + width] if spec.observe_coverage else None
     return DecodedObservation(
         position=obs[:, OWN_POSITION] * arena,
         fire_below=obs[:, FIRE_BELOW] > 0.5,
@@ -248,7 +261,7 @@ def encode(
     fire-below flag (N,), nearest teammate's position (N, 3), the known fires' centres nearest
     first (N, k, 3) with k ≤ ``max_visible_fires`` (k = 0: none known) and, with
     ``observe_velocity``, its velocity (N, 3) m/s, with ``observe_role``, its role (N,)
-    in [0, 1] and, with ``observe_coverage``, its sectors' coverage (N, 8) in [0, 1]
+    in [0, 1] and, with ``observe_coverage``, its sectors' coverage (N, 8 · rings) in [0, 1]
     (:func:`coverage_sectors`).  Positions are clipped into the arena."""
     arena = np.asarray(spec.arena_size, dtype=np.float64)
     n = len(positions)
@@ -273,7 +286,7 @@ def encode(
     if spec.observe_coverage:
         if coverage is None:
             raise ValueError("this spec observes coverage: pass coverage")
-        obs[:, spec.coverage_start : spec.coverage_start + COVERAGE_SECTORS] = coverage
+        obs[:, spec.coverage_start : spec.coverage_start + COVERAGE_SECTORS * spec.coverage_rings] = coverage
     if spec.observe_role:
         if roles is None:
             raise ValueError("this spec observes the role: pass roles")
@@ -282,18 +295,23 @@ def encode(
 
 
 def coverage_sectors(
-    positions: np.ndarray, cell_x: np.ndarray, cell_y: np.ndarray, values: np.ndarray
+    positions: np.ndarray, cell_x: np.ndarray, cell_y: np.ndarray, values: np.ndarray, rings: int = 1
 ) -> np.ndarray:
-    """(N, 8): per drone at ``positions`` (N, ≥2, m), the mean of ``values`` (M,) over the cells
-    centred at (``cell_x``, ``cell_y``) (M,) within ``COVERAGE_RANGE`` in each 45° sector,
-    counter-clockwise from +x; 0 where a sector holds no cell."""
+    """(N, 8 · ``rings``): per drone at ``positions`` (N, ≥2, m), the mean of ``values`` (M,)
+    over the cells centred at (``cell_x``, ``cell_y``) (M,) in each 45° sector, counter-clockwise
+    from +x, of each ring (within ``COVERAGE_RANGES[0]``, then from there to
+    ``COVERAGE_RANGES[1]``), the nearest ring first; 0 where a sector holds no cell."""
     dx = cell_x[None, :] - positions[:, 0:1]
     dy = cell_y[None, :] - positions[:, 1:2]
-    near = dx * dx + dy * dy <= COVERAGE_RANGE**2
+    squared = dx * dx + dy * dy
+    ring = np.searchsorted(np.square(COVERAGE_RANGES[:rings]), squared, side="left")  # rings: beyond
     angle = np.arctan2(dy, dx) % (2 * np.pi)
     sector = np.minimum((angle / (2 * np.pi / COVERAGE_SECTORS)).astype(int), COVERAGE_SECTORS - 1)
-    rows = np.arange(len(positions))[:, None] * COVERAGE_SECTORS + sector
-    size = len(positions) * COVERAGE_SECTORS
-    total = np.bincount(rows[near], weights=np.broadcast_to(values, near.shape)[near], minlength=size)
-    count = np.bincount(rows[near], minlength=size)
-    return (total / np.maximum(count, 1)).reshape(len(positions), COVERAGE_SECTORS)
+    width = COVERAGE_SECTORS * rings
+    rows = np.arange(len(positions))[:, None] * width + ring * COVERAGE_SECTORS + sector
+    inside = ring < rings
+    size = len(positions) * width
+    weights = np.broadcast_to(values, inside.shape)[inside]
+    total = np.bincount(rows[inside], weights=weights, minlength=size)
+    count = np.bincount(rows[inside], minlength=size)
+    return (total / np.maximum(count, 1)).reshape(len(positions), width)

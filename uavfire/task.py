@@ -72,9 +72,12 @@ class TaskConfig:
     observe_velocity: bool = False
     """Append own velocity (3 entries) to the observation.  Off: the paper's 58 entries."""
     observe_coverage: bool = False
-    """Append the coverage input (8 entries): the mean exploration value of the cells within
-    5 m in each 45° sector around the drone (``uavfire.observation``), so that a policy with
-    no memory can steer for cells not yet flown over.  Off: the paper's observation."""
+    """Append the coverage input (8 entries per ring): the mean exploration value of the cells
+    in each 45° sector around the drone within 5 m (``uavfire.observation``), so that a policy
+    with no memory can steer for cells not yet flown over.  Off: the paper's observation."""
+    coverage_rings: int = 1
+    """Rings of the coverage input: 1 (within 5 m) or 2 (and from 5 to 15 m, where the fresh
+    cells on the far side of a fire show)."""
     observe_role: bool = False
     """Append the drone's role (1 entry, last): its index in the team / (N − 1), so that drones
     sharing one policy can take different parts.  Off: the paper's observation."""
@@ -120,6 +123,7 @@ class TaskConfig:
                 "observe_velocity": Flag(),
                 "observe_role": Flag(),
                 "observe_coverage": Flag(),
+                "coverage_rings": Integer(1, 2),
                 "position_noise": Number(0.0, 100.0),  # m
                 "velocity_noise": Number(0.0, 100.0),  # m/s
                 "sensor_range": LENGTH,
@@ -242,6 +246,7 @@ class FireMonitoringTask:
             geofence=config.bounds == "geofence",
             observe_role=bool(config.observe_role),
             observe_coverage=bool(config.observe_coverage),
+            coverage_rings=int(config.coverage_rings),
         )
         self._noise_rng: np.random.Generator | None = None
         self.predictor = ImmediateRewardPredictor(reward_config, self.spec, self.safety_margin)
@@ -455,7 +460,9 @@ class FireMonitoringTask:
         coverage = None
         if self.config.observe_coverage:
             values = self.reward.grid.values.ravel()
-            coverage = obs_layout.coverage_sectors(observed, self._cell_x, self._cell_y, values)
+            coverage = obs_layout.coverage_sectors(
+                observed, self._cell_x, self._cell_y, values, self.config.coverage_rings
+            )
         return obs_layout.encode(
             self.spec, observed, fire_below, teammates, fires, velocities, roles, coverage
         )

@@ -41,7 +41,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.td3.policies import TD3Policy
 
 from uavfire.agents.lean_td3 import LeanMLP, lean_train
-from uavfire.observation import decode
+from uavfire.observation import COVERAGE_SECTORS, decode
 from uavfire.reward import scouts
 
 CandidateScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -69,13 +69,16 @@ SEARCH_ALTITUDE_BAND = 2.0
 back out of that band (the edge penalty's margin is 1 m)."""
 NUM_SEARCH = 4
 NUM_FRONTIER = 2
-"""Search candidates added with the coverage input: toward its freshest and next freshest
-sector (:func:`search_candidates`)."""
+"""Search candidates added with the coverage input: toward the freshest and next freshest
+sector of its nearest ring, and one toward the freshest of a second ring
+(:func:`search_candidates`)."""
 
 
 def search_count(spec: Any) -> int:
     """How many search candidates :func:`search_candidates` builds for observations of ``spec``."""
-    return NUM_SEARCH + (NUM_FRONTIER if getattr(spec, "observe_coverage", False) else 0)
+    if not getattr(spec, "observe_coverage", False):
+        return NUM_SEARCH
+    return NUM_SEARCH + NUM_FRONTIER + (spec.coverage_rings - 1)
 
 
 @dataclass(frozen=True)
@@ -175,8 +178,9 @@ def search_candidates(
     and clockwise (an orbit of the centre at the drone's distance), and straight away from the
     nearest teammate (round the centre when alone).  Altitude is held, except within
     ``SEARCH_ALTITUDE_BAND`` of the floor or the ceiling, out of which it climbs or sinks.
-    With the coverage input two more follow: toward the middle of its freshest sector and of
-    the next freshest (the lower sector on a tie).
+    With the coverage input more follow: toward the middle of the freshest sector of its
+    nearest ring and of the next freshest (the lower sector on a tie), and with two rings
+    toward the middle of the far ring's freshest.
     ``geometry`` is the ``ImmediateRewardPredictor`` (its ``spec``, ``step_length`` and reward
     ``config``); ``seen``
     the observations already decoded, if they are."""
@@ -192,8 +196,10 @@ def search_candidates(
     away = np.where(spread > 1e-6, apart / np.maximum(spread, 1e-9), around)
     directions = [toward, around, -around, away]
     if seen.coverage is not None:
-        order = np.argsort(-seen.coverage, axis=1, kind="stable")[:, :NUM_FRONTIER]
-        angle = (order + 0.5) * (2 * np.pi / seen.coverage.shape[1])
+        rings = seen.coverage.reshape(len(position), -1, COVERAGE_SECTORS)
+        picks = [np.argsort(-rings[:, 0], axis=1, kind="stable")[:, :NUM_FRONTIER]]
+        picks += [np.argmax(rings[:, k], axis=1)[:, None] for k in range(1, rings.shape[1])]
+        angle = (np.concatenate(picks, axis=1) + 0.5) * (2 * np.pi / COVERAGE_SECTORS)
         directions += [np.stack([np.cos(a), np.sin(a)], axis=1) for a in angle.T]
     planar = SEARCH_COMMAND * np.stack(directions, axis=1)  # (B, S, 2)
     band = min(SEARCH_ALTITUDE_BAND, arena[2] / 2)

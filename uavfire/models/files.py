@@ -102,7 +102,11 @@ def network_env(config: TrainConfig, spec: ObservationSpec | None = None) -> Any
         return SpacesVecEnv(spec.size, config.num_drones)
     _, task, _ = build_configs(config.scenario, config.env_kwargs())
     size = observation_size(
-        task.max_visible_fires, task.observe_velocity, task.observe_role, task.observe_coverage
+        task.max_visible_fires,
+        task.observe_velocity,
+        task.observe_role,
+        task.observe_coverage,
+        task.coverage_rings,
     )
     return SpacesVecEnv(size, config.num_drones)
 
