@@ -202,6 +202,11 @@ def test_the_shipped_specs_validate():
     config = ablation.trial_config(4, "no_regeneration", 0)
     assert config.scenario == 4 and config.env_overrides["disabled_rewards"] == ["regeneration"]
     assert config.video is False
+    team = make_spec(load_spec(REPO / "eval" / "sweep-team.yaml"))
+    assert team.scenarios == (1, 2, 3, 4, 5, 6) and team.seeds == (0, 1, 2)
+    recipe = team.trial_config(2, "baseline", 1)
+    assert recipe.scenario == 2 and recipe.seed == 1 and recipe.episodes == 1000
+    assert recipe.env_overrides == {"team_roles": True, "observe_role": True, "observe_coverage": True}
 
 
 def test_spec_file_errors(tmp_path: Path, capsys):
