@@ -125,13 +125,11 @@ class ObservationSpec:
         )
 
     @property
-    def coverage_start(self) -> int:
-        """Index of the first coverage entry (meaningful with ``observe_coverage``)."""
-        return (
-            BASE_SIZE
-            + FIRE_SLOT_SIZE * self.max_visible_fires
-            + (VELOCITY_SIZE if self.observe_velocity else 0)
-        )
+    def coverage_entries(self) -> slice:
+        """Where the coverage entries lie in an observation (meaningful with ``observe_coverage``)."""
+        start = BASE_SIZE + FIRE_SLOT_SIZE * self.max_visible_fires
+        start += VELOCITY_SIZE if self.observe_velocity else 0
+        return slice(start, start + COVERAGE_SECTORS * self.coverage_rings)
 
     @property
     def step_length(self) -> np.ndarray:
@@ -230,9 +228,7 @@ def decode(spec: ObservationSpec, observations: np.ndarray) -> DecodedObservatio
         top_speed = spec.step_length / spec.control_period
         velocity = (obs[:, start : start + VELOCITY_SIZE] * 2.0 - 1.0) * top_speed
     role = obs[:, spec.size - ROLE_SIZE] if spec.observe_role else None
-    start = spec.coverage_start
-    width = COVERAGE_SECTORS * spec.coverage_rings
-    coverage = obs[:, start : start + width] if spec.observe_coverage else None
+    coverage = obs[:, spec.coverage_entries] if spec.observe_coverage else None
     return DecodedObservation(
         position=obs[:, OWN_POSITION] * arena,
         fire_below=obs[:, FIRE_BELOW] > 0.5,
@@ -286,7 +282,7 @@ def encode(
     if spec.observe_coverage:
         if coverage is None:
             raise ValueError("this spec observes coverage: pass coverage")
-        obs[:, spec.coverage_start : spec.coverage_start + COVERAGE_SECTORS * spec.coverage_rings] = coverage
+        obs[:, spec.coverage_entries] = coverage
     if spec.observe_role:
         if roles is None:
             raise ValueError("this spec observes the role: pass roles")

@@ -522,7 +522,7 @@ class ImmediateRewardPredictor:
             score += c.proximity_weight * prox
         if c.enabled("optimal"):
             optimal = np.abs(distance - c.optimal_distance) <= c.optimal_tolerance
-            if watching is not None and not c.team_proximity:  # team_watch, team_roles
+            if c.team_watch or c.team_roles:  # team_proximity leaves the bonus to every drone
                 optimal &= watching
             score += c.optimal_bonus * optimal
         if c.enabled("movement"):

@@ -76,7 +76,7 @@ sector of its nearest ring, and one toward the freshest of a second ring
 
 def search_count(spec: Any) -> int:
     """How many search candidates :func:`search_candidates` builds for observations of ``spec``."""
-    if not getattr(spec, "observe_coverage", False):
+    if not spec.observe_coverage:
         return NUM_SEARCH
     return NUM_SEARCH + NUM_FRONTIER + (spec.coverage_rings - 1)
 
@@ -208,7 +208,7 @@ def search_candidates(
     vertical = np.clip((target - position[:, 2]) / step_z, -1.0, 1.0)
     candidates = np.concatenate([planar, np.repeat(vertical[:, None, None], len(directions), axis=1)], axis=2)
     searching = ~seen.fire_known
-    if getattr(geometry.config, "team_roles", False):
+    if geometry.config.team_roles:
         searching |= scouts(seen)  # a scout searches on while the watcher holds the fire
     return candidates, searching
 
