@@ -205,7 +205,9 @@ def test_the_shipped_specs_validate():
     team = make_spec(load_spec(REPO / "eval" / "sweep-team.yaml"))
     assert team.scenarios == (1, 2, 3, 4, 5, 6) and team.seeds == (0, 1, 2)
     recipe = team.trial_config(2, "baseline", 1)
-    assert recipe.scenario == 2 and recipe.seed == 1 and recipe.episodes == 1000
+    assert recipe.scenario == 2 and recipe.seed == 1
+    assert (recipe.episodes, recipe.episodes_per_level) == (300, 60)
+    assert team.baselines == ("untrained",)
     assert recipe.env_overrides == {"team_roles": True, "observe_role": True, "observe_coverage": True}
 
 
