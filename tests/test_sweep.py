@@ -208,6 +208,9 @@ def test_the_shipped_specs_validate():
     assert recipe.scenario == 2 and recipe.seed == 1
     assert (recipe.episodes, recipe.episodes_per_level) == (300, 60)
     assert team.baselines == ("untrained",)
+    ppo = make_spec(load_spec(REPO / "eval" / "sweep-ppo.yaml"))
+    assert ppo.learner == "ppo" and ppo.ppo_settings().minutes == 6 and ppo.baselines == ()
+    assert ppo.trial_config(6, "baseline", 0).env_overrides == recipe.env_overrides
     assert recipe.env_overrides == {"team_roles": True, "observe_role": True, "observe_coverage": True}
 
 
@@ -425,6 +428,73 @@ class FailOn:
             (self.marks / f"attempt-{attempt}").touch()
             raise RuntimeError(f"injected failure, attempt {attempt}")
         return run_payload(payload)
+
+
+TINY_PPO = {"iterations": 1, "train_batch_size": 48, "minibatch_size": 24, "num_epochs": 1}
+
+
+def test_a_ppo_sweep_trains_rllib_and_evaluates_its_policy(local_ray, tmp_path: Path):
+    spec_path = tiny_spec(tmp_path, learner="ppo", ppo=TINY_PPO, configs=["baseline"], seeds=1, baselines=[])
+    out = tmp_path / "sweep"
+    report = run_sweep(make_spec(load_spec(spec_path)), out, progress=False)
+    assert report.ran == ["s6-baseline-seed0"] and not report.failed
+    run = out / "runs" / "s6" / "baseline" / "seed0"
+    stored = yaml.safe_load((run / "config.yaml").read_text())
+    assert stored["learner"] == "rllib-ppo" and stored["ppo"]["train_batch_size"] == 48
+    assert (run / "models" / "policy.pt").is_file() and not (run / "checkpoints").exists()
+    summary = json.loads((out / "evals" / "s6" / "baseline" / "seed0.json").read_text())
+    assert summary["episodes"] == 2 and summary["sweep"]["learner"] == "ppo"
+    assert "actor_alone" not in summary and "candidate_shares" not in summary
+    progress = read_csv(run / "progress.csv")
+    assert summary["sweep"]["train_episodes"] == int(progress[-1]["episodes"])
+    settings = json.loads((out / "sweep.json").read_text())
+    assert settings["learner"] == "ppo" and settings["ppo"]["iterations"] == 1
+    assert (out / "results.md").read_text().startswith("Learner: RLlib's PPO")
+    again = run_sweep(make_spec(load_spec(spec_path)), out, progress=False)
+    assert again.ran == [] and again.skipped == ["s6-baseline-seed0"]
+    # the same folder refuses TD3 trials, and other PPO settings
+    for changed in ({"learner": "td3", "ppo": {}}, {"ppo": {**TINY_PPO, "iterations": 2}}):
+        with pytest.raises(UserError, match="holds a sweep with other settings"):
+            run_sweep(make_spec({**load_spec(spec_path), **changed}), out, progress=False)
+
+
+def test_a_ppo_trial_that_did_not_end_is_begun_again(tmp_path: Path):
+    from uavfire.sweep.jobs import _run_ppo
+    from uavfire.training.ppo import PPOSettings, finished_run
+
+    spec = make_spec({**load_spec(tiny_spec(tmp_path)), "learner": "ppo", "ppo": TINY_PPO})
+    config = spec.trial_config(6, "baseline", 0)
+    run = tmp_path / "run"
+    (run / "models").mkdir(parents=True)
+    (run / "models" / "policy.pt").write_bytes(b"left by a killed run")
+    (run / "progress.csv").write_text("iteration,wall_s,env_steps,episodes\n0,1.0,0,0\n")
+    assert finished_run(run, config, PPOSettings(**TINY_PPO)) is None  # iteration 0 < 1
+    payload = {
+        "scenario": 6,
+        "config": "baseline",
+        "seed": 0,
+        "eval_episodes": 1,
+        "eval_seed": 5,
+        "eval_json": str(tmp_path / "eval.json"),
+        "ppo": PPOSettings(**TINY_PPO).to_dict(),
+    }
+    _run_ppo(payload, config, run)
+    assert int(read_csv(run / "progress.csv")[-1]["iteration"]) == 1
+    assert finished_run(run, config, PPOSettings(**TINY_PPO))["iteration"] == 1
+    assert json.loads((tmp_path / "eval.json").read_text())["seed"] == 5
+
+
+def test_ppo_settings_are_checked_in_one_line():
+    for data, message in (
+        ({"learner": "sac"}, "learner: expected one of td3, ppo, got 'sac'"),
+        ({"ppo": {"iterations": 1}}, "ppo: settings are for learner: ppo only"),
+        ({"learner": "ppo", "ppo": {"iterationz": 1}}, "ppo: unknown setting(s) ['iterationz']"),
+        ({"learner": "ppo", "ppo": {"lr": -1}}, "ppo: lr must be a positive number"),
+        ({"learner": "ppo", "ppo": [1]}, "ppo: expected a mapping"),
+    ):
+        with pytest.raises(ValueError) as error:
+            make_spec({"scenarios": [6], "seeds": 1, **data})
+        assert str(error.value).startswith(message) and "\n" not in str(error.value)
 
 
 def test_a_failing_trial_is_retried_then_reported(local_ray, tmp_path: Path):

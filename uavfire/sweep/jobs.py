@@ -1,6 +1,7 @@
 """What one sweep trial does, in any process (a Ray worker or this one): train, resuming
 from the run folder's checkpoint when there is one, then evaluate the run's chosen model
-(``models/best.zip``, ``uavfire.training.selection``) as ``uavfire eval`` does; or evaluate
+(``models/best.zip``, ``uavfire.training.selection``) as ``uavfire eval`` does — or, for a
+``ppo`` sweep, train RLlib's PPO and evaluate its policy file; or evaluate
 a scenario's baselines (heuristics, and the untrained network of the scenario's recipe).
 Results are written atomically and a
 finished result is never rewritten.
@@ -26,6 +27,7 @@ from uavfire.evaluation import (
     TEAM_STATISTICS,
     checkpoint_policy,
     evaluate,
+    rllib_policy,
     untrained_label,
     untrained_policy,
     write_json,
@@ -95,6 +97,8 @@ def train_payload(spec: SweepSpec, job: Job, out: Path) -> dict[str, Any]:
         "eval_json": str(eval_path(out, job).resolve()),
         "eval_episodes": spec.eval_episodes,
         "eval_seed": spec.eval_seed,
+        "learner": spec.learner,
+        "ppo": spec.ppo_settings().to_dict() if spec.learner == "ppo" else {},
     }
 
 
@@ -181,6 +185,8 @@ def _run_train(payload: Mapping[str, Any], after_training: Callable | None = Non
         return flatten(done)
     config = from_mapping(dict(payload["train"]))
     folder = Path(payload["run_dir"])
+    if payload.get("learner", "td3") == "ppo":
+        return _run_ppo(payload, config, folder)
     then = None if after_training is None else functools.partial(after_training, config, folder)
     progress = trained_episodes(folder)
     if progress is None:
@@ -209,6 +215,45 @@ def _run_train(payload: Mapping[str, Any], after_training: Callable | None = Non
         "run_dir": str(folder),
     }
     write_json(out_json, summary)
+    return flatten(summary)
+
+
+def _run_ppo(payload: Mapping[str, Any], config, folder: Path) -> dict[str, Any]:
+    """A ``ppo`` trial: ``uavfire ppo`` into the run folder (a run that did not end is begun
+    again: PPO runs do not resume), then ``uavfire eval`` of its policy file."""
+    from uavfire.training.ppo import POLICY_FILE, PPOSettings, finished_run, train_ppo
+
+    settings = PPOSettings(**payload["ppo"])
+    last = finished_run(folder, config, settings)
+    if last is None:
+        if folder.exists():
+            shutil.rmtree(folder)
+        last = train_ppo(config, settings, folder, progress=False)
+    started = time.perf_counter()
+    factory, overrides = rllib_policy(
+        folder / POLICY_FILE, int(payload["scenario"]), max_steps=config.max_steps
+    )
+    summary, _ = evaluate(
+        int(payload["scenario"]),
+        factory,
+        episodes=int(payload["eval_episodes"]),
+        seed=int(payload["eval_seed"]),
+        num_drones=config.num_drones,
+        overrides=overrides,
+        progress=False,
+        label=f"ppo {payload['config']} seed {payload['seed']}",
+    )
+    summary["sweep"] = {
+        "config": payload["config"],
+        "seed": int(payload["seed"]),
+        "learner": "ppo",
+        "train_episodes": int(last["episodes"]),
+        "selected_episode": int(last["episodes"]),
+        "train_wall_s": float(last["wall_s"]),
+        "eval_wall_s": time.perf_counter() - started,
+        "run_dir": str(folder),
+    }
+    write_json(Path(payload["eval_json"]), summary)
     return flatten(summary)
 
 

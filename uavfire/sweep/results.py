@@ -390,6 +390,11 @@ def write_markdown(out: str | Path, rows: list[dict[str, Any]] | None = None) ->
     out = Path(out)
     path = out / "results.md"
     text = markdown_table(read_summary(out), read_baselines(out))
+    if _settings(out).get("learner") == "ppo":
+        text = (
+            "Learner: RLlib's PPO (`uavfire ppo`, its settings under `ppo` in sweep.json); "
+            "each trial's policy flies alone.\n\n" + text
+        )
     text += "\nPer trial:\n\n" + trials_table(collect(out) if rows is None else rows)
     atomic_write_text(path, text)
     return path

@@ -164,6 +164,10 @@ def run_sweep(
     return report
 
 
+SETTINGS_ADDED_LATER = {"learner": "td3", "ppo": {}}
+"""``sweep.json`` keys added after folders were recorded, with the value those folders ran."""
+
+
 def _check_settings(spec: SweepSpec, out: Path) -> None:
     """Refuse a folder whose earlier results were made with other settings; record ours."""
     path = out / "sweep.json"
@@ -176,6 +180,10 @@ def _check_settings(spec: SweepSpec, out: Path) -> None:
         if not isinstance(theirs, dict) or not isinstance(theirs.get("train", {}), dict):
             raise UserError(f"{path} is not a uavfire sweep.json: not a sweep folder, or a damaged one")
         changed = [key for key in ("eval_episodes", "eval_seed") if theirs.get(key) != ours[key]]
+        # a record made before sweeps had a learner is of td3 trials
+        changed += [
+            key for key, legacy in SETTINGS_ADDED_LATER.items() if theirs.get(key, legacy) != ours[key]
+        ]
         recorded = theirs.get("train", {})
         for scenario, config in ours["train"].items():
             before = recorded.get(scenario, {})

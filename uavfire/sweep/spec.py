@@ -5,7 +5,9 @@ A *configuration* is ``baseline`` (every reward component on) or ``no_<component
 one of ``uavfire.reward.COMPONENTS`` switched off through the env override
 ``disabled_rewards``); ``all`` names the paper's 11.  Every (scenario, configuration, seed)
 is one :class:`Job` of kind ``train``; each scenario also gets one job of kind
-``baselines`` that evaluates the heuristic policies once.
+``baselines`` that evaluates the heuristic policies once.  A trial's *learner* is ``td3``
+(``uavfire train``: APE2-TD3 or plain TD3, as the recipe says) or ``ppo`` (the comparison
+learner, RLlib's PPO as ``uavfire ppo``, with the ``ppo:`` settings).
 
 Bad input raises ``ValueError`` with a one-line message.
 """
@@ -42,7 +44,12 @@ SPEC_KEYS = (
     "baselines",
     "cpus_per_trial",
     "max_failures",
+    "learner",
+    "ppo",
 )
+LEARNERS = ("td3", "ppo")
+"""``td3``: ``uavfire train`` (the recipe's ``ape2`` picks APE2-TD3 or TD3); ``ppo``: RLlib's
+PPO (``uavfire.training.ppo``), the comparison learner."""
 
 
 def parse_int_list(text: str | int | list, what: str) -> tuple[int, ...]:
@@ -155,6 +162,10 @@ class SweepSpec:
     cpus_per_trial: float = 1.0
     max_failures: int = 1
     """Retries of a failed trial before it is reported as failed."""
+    learner: str = "td3"
+    """Who trains each trial: one of :data:`LEARNERS`."""
+    ppo: dict[str, Any] = field(default_factory=dict)
+    """``PPOSettings`` fields of a ``ppo`` sweep (``minutes``, ``iterations``, …); {} for ``td3``."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenarios", parse_int_list(list(self.scenarios), "scenarios"))
@@ -190,6 +201,28 @@ class SweepSpec:
             raise ValueError(f"train_config must be a path template, got {self.train_config!r}")
         if self.train_config is not None:
             check_template(self.train_config)
+        if self.learner not in LEARNERS:
+            raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
+        if not isinstance(self.ppo, dict):
+            raise ValueError(f"ppo: expected a mapping of PPOSettings fields, got {self.ppo!r}")
+        if self.ppo and self.learner != "ppo":
+            raise ValueError("ppo: settings are for learner: ppo only")
+        object.__setattr__(self, "ppo", dict(self.ppo))
+        if self.learner == "ppo":
+            self.ppo_settings()  # validated before Ray starts
+
+    def ppo_settings(self):
+        """The ``uavfire.training.ppo.PPOSettings`` of a ``ppo`` sweep's trials."""
+        from uavfire.training.ppo import PPOSettings
+
+        try:
+            return PPOSettings(**self.ppo)
+        except TypeError:
+            allowed = [f.name for f in dataclasses.fields(PPOSettings)]
+            unknown = sorted(set(self.ppo) - set(allowed))
+            raise ValueError(f"ppo: unknown setting(s) {unknown}; allowed: {allowed}") from None
+        except ValueError as error:
+            raise ValueError(f"ppo: {error}") from None
 
     def replace(self, **changes: Any) -> SweepSpec:
         return dataclasses.replace(self, **changes)
@@ -218,14 +251,22 @@ class SweepSpec:
 
     def settings(self) -> dict[str, Any]:
         """What every trial's result depends on besides its grid cell, kept in
-        ``DIR/sweep.json``: the evaluation, and per scenario the trials' ``TrainConfig``
-        (seed aside).  The grid may grow between runs; these may not change."""
+        ``DIR/sweep.json``: the evaluation, the learner (and a ``ppo`` sweep's settings), and
+        per scenario the trials' ``TrainConfig`` (seed aside).  The grid may grow between
+        runs; these may not change."""
         train = {}
         for scenario in self.scenarios:
             config = self.trial_config(scenario, BASELINE_CONFIG, 0).to_dict()
             config.pop("seed")
             train[str(scenario)] = json.loads(json.dumps(config, default=str))
-        return {"eval_episodes": self.eval_episodes, "eval_seed": self.eval_seed, "train": train}
+        ppo = self.ppo_settings().to_dict() if self.learner == "ppo" else {}
+        return {
+            "eval_episodes": self.eval_episodes,
+            "eval_seed": self.eval_seed,
+            "learner": self.learner,
+            "ppo": ppo,
+            "train": train,
+        }
 
     def jobs(self) -> list[Job]:
         """Every job of the grid: per scenario its baselines job (if any), then the trials."""

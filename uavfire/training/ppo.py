@@ -36,6 +36,8 @@ ENV_NAME = "uavfire-ppo"
 OBJECT_STORE_BYTES = 100 * 1024**2
 """The local Ray instance's object store: nothing but small bookkeeping passes through it."""
 POLICY_ID = "shared"
+POLICY_FILE = "models/policy.pt"
+PROGRESS = "progress.csv"
 PROGRESS_FIELDS = (
     "iteration",
     "wall_s",
@@ -175,6 +177,36 @@ def progress_row(
     }
 
 
+def run_ends(row: dict[str, Any], config: TrainConfig, settings: PPOSettings) -> bool:
+    """Whether the run stops after the iteration of ``progress.csv`` row ``row``: its
+    ``config.episodes`` episodes, ``settings.iterations`` iterations or ``settings.minutes``
+    of wall-clock time reached."""
+    return (
+        int(row["episodes"]) >= config.episodes
+        or (settings.iterations is not None and int(row["iteration"]) >= settings.iterations)
+        or (settings.minutes is not None and float(row["wall_s"]) >= settings.minutes * 60.0)
+    )
+
+
+def finished_run(run_dir: str | Path, config: TrainConfig, settings: PPOSettings) -> dict[str, Any] | None:
+    """The last ``progress.csv`` row of the run in ``run_dir`` if that run ended
+    (:func:`run_ends`; its policy file was saved before the row was written), else None."""
+    run_dir = Path(run_dir)
+    try:
+        with (run_dir / PROGRESS).open(newline="") as stream:
+            rows = list(csv.DictReader(stream))
+    except OSError:
+        return None
+    if not rows or not (run_dir / POLICY_FILE).is_file():
+        return None
+    try:
+        last = {**rows[-1], "iteration": int(rows[-1]["iteration"]), "wall_s": float(rows[-1]["wall_s"])}
+        last["episodes"] = int(last["episodes"])
+        return last if run_ends(last, config, settings) else None
+    except (KeyError, TypeError, ValueError):  # a torn or foreign file: the run did not end
+        return None
+
+
 def _number(value: Any) -> float | str:
     return "" if value is None or not math.isfinite(float(value)) else round(float(value), 4)
 
@@ -228,8 +260,7 @@ def train_ppo(
             )
         algo = algorithm_config(config, settings).build_algo()
         rows: list[dict[str, Any]] = []
-        policy = run_dir / "models" / "policy.pt"
-        budget = None if settings.minutes is None else settings.minutes * 60.0
+        policy = run_dir / POLICY_FILE
         bar = tqdm(total=config.episodes, unit="ep", disable=not progress, desc="ppo")
         start = time.perf_counter()
         try:
@@ -237,18 +268,14 @@ def train_ppo(
                 result = algo.train()
                 wall = time.perf_counter() - start
                 row = progress_row(len(rows) + 1, wall, result, config)
-                rows.append(row)
-                _write_progress(run_dir / "progress.csv", rows)
+                done = run_ends(row, config, settings)
+                if done or row["iteration"] % settings.save_every == 0:
+                    save_policy(policy, algo.get_module(POLICY_ID), config, settings.to_dict())
+                rows.append(row)  # after the policy: a row that ends the run has its policy saved
+                _write_progress(run_dir / PROGRESS, rows)
                 bar.n = min(row["episodes"], config.episodes)
                 bar.set_postfix(it=row["iteration"], ret=row["episode_return_mean"], refresh=False)
                 bar.refresh()
-                done = (
-                    row["episodes"] >= config.episodes
-                    or (settings.iterations is not None and row["iteration"] >= settings.iterations)
-                    or (budget is not None and wall >= budget)
-                )
-                if done or row["iteration"] % settings.save_every == 0:
-                    save_policy(policy, algo.get_module(POLICY_ID), config, settings.to_dict())
                 if done:
                     break
         finally:
