@@ -208,6 +208,9 @@ def test_the_shipped_specs_validate():
     assert recipe.scenario == 2 and recipe.seed == 1
     assert (recipe.episodes, recipe.episodes_per_level) == (300, 60)
     assert team.baselines == ("untrained",)
+    four = make_spec(load_spec(REPO / "eval" / "sweep-team4.yaml"))
+    assert four.scenarios == (2, 6) and four.trial_config(6, "baseline", 0).num_drones == 4
+    assert four.trial_config(6, "baseline", 0).replace(num_drones=2, seed=1, scenario=2) == recipe
     ppo = make_spec(load_spec(REPO / "eval" / "sweep-ppo.yaml"))
     assert ppo.learner == "ppo" and ppo.ppo_settings().minutes == 6 and ppo.baselines == ()
     assert ppo.trial_config(6, "baseline", 0).env_overrides == recipe.env_overrides
