@@ -399,3 +399,26 @@ def test_constraints_pin_every_dependency_exactly():
     makefile = (REPO_ROOT / "Makefile").read_text()
     assert f"pip install --quiet torch=={pins['torch']}\n" in makefile
     assert "-c $(CONSTRAINTS)" in makefile
+
+
+def defined_twice(source: str) -> list[str]:
+    """Names a module defines twice with ``def`` or ``class`` at its top level (the later
+    silently replaces the earlier for every caller, including the ones above it)."""
+    seen: set[str] = set()
+    twice = []
+    for node in ast.parse(source).body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            if node.name in seen:
+                twice.append(node.name)
+            seen.add(node.name)
+    return twice
+
+
+def test_no_module_defines_a_name_twice():
+    assert defined_twice("def f():\n    return g()\n\ndef g(): ...\n\ndef f(): ...\n") == ["f"]
+    found = {
+        str(path.relative_to(REPO_ROOT)): defined_twice(path.read_text())
+        for folder in ("uavfire", "tests")
+        for path in sorted((REPO_ROOT / folder).rglob("*.py"))
+    }
+    assert {path: names for path, names in found.items() if names} == {}

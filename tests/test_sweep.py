@@ -33,6 +33,7 @@ from uavfire.sweep.results import (
     measured_metrics,
     read_seed_values,
     summarize,
+    trials_table,
 )
 from uavfire.sweep.runner import SweepLock, run_sweep
 from uavfire.sweep.spec import CONFIGS, Job, load_spec, make_spec, parse_configs, parse_int_list, parse_seeds
@@ -171,6 +172,41 @@ def test_summary_rows_match_a_hand_case():
     assert measured_metrics(rows) == SUMMARY_METRICS
     table = markdown_table(summary, {})
     assert "| 20.0 %, 50.0 %, 3.00 | 0.85, 1.25 |\n" in table and "watched fraction" in table
+
+
+def test_a_zero_is_a_value_not_a_gap():
+    # a trial that never succeeds, an actor that never does, a fire never watched: zeros
+    # count in the IQMs and the tables, as any other value
+    rows = [
+        {
+            "scenario": 6,
+            "config": "baseline",
+            "seed": seed,
+            "success_rate": success,
+            "fires_seen_mean": 1.0,
+            "cells_viewed_mean": 80.0,
+            "success_rate_without_random_crash": success,
+            "distance_to_fire_mean": 2.0,
+            "actor_alone_success_rate": 0.0,
+            "actor_alone_no_avoidable_crash_rate": 0.0,
+            "actor_alone_distance_to_fire": 4.0,
+            "watched_fraction_mean": 0.0,
+            "nearest_distance_to_fire_mean": 2.0,
+            "crash_causes_fire": 0,
+            "crash_causes_boundary": 0,
+            "crash_causes_random": 0,
+            "selected_episode": 0,
+            "train_wall_s": 60.0,
+        }
+        for seed, success in enumerate((0.0, 1.0))
+    ]
+    assert measured_metrics(rows) == SUMMARY_METRICS
+    (row,) = summarize(rows)
+    assert row["success_rate_iqm"] == pytest.approx(0.5)  # n = 2: the mean of 0 and 1
+    assert row["actor_alone_success_rate_iqm"] == 0.0 and row["watched_fraction_mean_iqm"] == 0.0
+    assert "| 0.0 %, 0.0 %, 4.00 | 0.00, 2.00 |\n" in markdown_table([row], {})
+    trial = trials_table(rows).splitlines()[2]
+    assert trial.startswith("| 6 | baseline | 0 | 0 | 0.0 % |") and trial.endswith("| 0.0 %, 0.0 %, 4.00 |")
 
 
 # ------------------------------------------------------------------ the spec

@@ -207,7 +207,7 @@ def read_seed_values(
         except (KeyError, TypeError, ValueError):
             continue
         cell = found.setdefault(key, {metric: [] for metric in metrics})
-        values = {metric: _finite(row.get(metric)) for metric in metrics}
+        values = {metric: _number(row.get(metric)) for metric in metrics}
         if paired and None in values.values():
             continue
         for metric, value in values.items():
@@ -225,7 +225,8 @@ def _csv_rows(path: Path, what: str) -> list[dict[str, str]]:
             raise InputFileError(f"{what} {str(path)!r} is not a readable CSV file: {error}") from None
 
 
-def _finite(text: str | None) -> float | None:
+def _number(text: str | None) -> float | None:
+    """A CSV cell as a finite float, or None when blank, unreadable or not finite."""
     try:
         value = float(text or "nan")
     except ValueError:
