@@ -1,12 +1,15 @@
-"""The sweep kept in ``results/sweep``: its tables are what its evaluation files give, every
-trial keeps the record of its training, and the findings (``results/README.md``) show its
-tables as written."""
+"""The sweeps kept under ``results/`` (``results/sweep`` and every other folder there with a
+``sweep.json``): their tables are what their evaluation files give, every trial keeps the
+record of its training, and the findings (``results/README.md``) show the main sweep's tables
+as written."""
 
 from __future__ import annotations
 
 import json
 import shutil
 from pathlib import Path
+
+import pytest
 
 from uavfire.sweep.jobs import read_complete
 from uavfire.sweep.results import write_tables
@@ -15,34 +18,51 @@ REPO = Path(__file__).resolve().parent.parent
 KEPT = REPO / "results" / "sweep"
 TABLES = ("results.csv", "summary.csv", "results.md")
 FINDINGS = REPO / "results" / "README.md"  # the findings read from the kept sweep
+SWEEPS = sorted(path.parent for path in (REPO / "results").glob("*/sweep.json"))
+"""Every sweep folder kept under results/ (the main one, issue 26's and issue 29's)."""
 
 
-def _evaluations() -> list[Path]:
-    return sorted((KEPT / "evals").glob("s*/*/seed*.json"))
+def _evaluations(folder: Path = KEPT) -> list[Path]:
+    return sorted((folder / "evals").glob("s*/*/seed*.json"))
 
 
-def test_the_kept_tables_rebuild_from_the_kept_evaluations(tmp_path: Path):
+def test_the_kept_sweeps_are_found():
+    assert KEPT in SWEEPS and len(SWEEPS) > 1
+
+
+@pytest.mark.parametrize("folder", SWEEPS, ids=lambda path: path.name)
+def test_the_kept_tables_rebuild_from_the_kept_evaluations(tmp_path: Path, folder: Path):
     copy = tmp_path / "sweep"
     copy.mkdir()
-    shutil.copy(KEPT / "sweep.json", copy)
+    shutil.copy(folder / "sweep.json", copy)
     for part in ("evals", "baselines"):
-        shutil.copytree(KEPT / part, copy / part)
+        if (folder / part).is_dir():
+            shutil.copytree(folder / part, copy / part)
     write_tables(copy)
     for name in TABLES:
-        assert (copy / name).read_text() == (KEPT / name).read_text(), f"{name} is not what evals/ give"
+        assert (copy / name).read_text() == (folder / name).read_text(), (
+            f"{folder.name}/{name} is not what evals/ give"
+        )
 
 
-def test_every_kept_trial_is_whole_and_keeps_its_training_record():
-    settings = json.loads((KEPT / "sweep.json").read_text())
-    evaluations = _evaluations()
-    assert evaluations, "results/sweep holds no finished trial"
+@pytest.mark.parametrize("folder", SWEEPS, ids=lambda path: path.name)
+def test_every_kept_trial_is_whole_and_keeps_its_training_record(folder: Path):
+    settings = json.loads((folder / "sweep.json").read_text())
+    evaluations = _evaluations(folder)
+    assert evaluations, f"{folder} holds no finished trial"
     for path in evaluations:
         scenario = int(path.parent.parent.name[1:])
         summary = read_complete(
             path, scenario=scenario, episodes=settings["eval_episodes"], seed=settings["eval_seed"]
         )
         assert summary is not None, f"{path} is not a whole evaluation of this sweep's settings"
-        run = KEPT / "runs" / path.parent.parent.name / path.parent.name / path.stem
+        run = folder / "runs" / path.parent.parent.name / path.parent.name / path.stem
+        if settings.get("learner") == "ppo":  # uavfire ppo's run folder: its progress and its policy
+            for name in ("config.yaml", "progress.csv", "models/policy.pt"):
+                assert (run / name).is_file(), f"{run / name} is missing"
+            rows = (run / "progress.csv").read_text().splitlines()
+            assert rows[-1].split(",")[3] == str(summary["sweep"]["train_episodes"])
+            continue
         for name in ("config.yaml", "metrics.csv", "validation.csv", "models/best.json"):
             assert (run / name).is_file(), f"{run / name} is missing"
         best = json.loads((run / "models" / "best.json").read_text())
