@@ -205,15 +205,7 @@ def _run_train(payload: Mapping[str, Any], after_training: Callable | None = Non
 
     started = time.perf_counter()
     summary = _evaluate_model(model, config, payload)
-    summary["sweep"] = {
-        "config": payload["config"],
-        "seed": int(payload["seed"]),
-        "train_episodes": episodes,
-        "selected_episode": selected,
-        "train_wall_s": wall,
-        "eval_wall_s": time.perf_counter() - started,
-        "run_dir": str(folder),
-    }
+    summary["sweep"] = _sweep_record(payload, folder, episodes, selected, wall, started)
     write_json(out_json, summary)
     return flatten(summary)
 
@@ -233,6 +225,31 @@ def _run_ppo(payload: Mapping[str, Any], config, folder: Path) -> dict[str, Any]
     factory, overrides = rllib_policy(
         folder / POLICY_FILE, int(payload["scenario"]), max_steps=config.max_steps
     )
+    summary = _evaluate_policy(factory, overrides, config, payload, f"ppo {payload['config']}")
+    episodes = int(last["episodes"])
+    summary["sweep"] = _sweep_record(payload, folder, episodes, episodes, float(last["wall_s"]), started)
+    summary["sweep"]["learner"] = "ppo"
+    write_json(Path(payload["eval_json"]), summary)
+    return flatten(summary)
+
+
+def _sweep_record(
+    payload: Mapping[str, Any], folder: Path, episodes: int, selected: int, wall: float, started: float
+) -> dict[str, Any]:
+    """An evaluation's ``sweep`` record: the trial, its training and the time since ``started``."""
+    return {
+        "config": payload["config"],
+        "seed": int(payload["seed"]),
+        "train_episodes": episodes,
+        "selected_episode": selected,
+        "train_wall_s": wall,
+        "eval_wall_s": time.perf_counter() - started,
+        "run_dir": str(folder),
+    }
+
+
+def _evaluate_policy(factory, overrides, config, payload: Mapping[str, Any], label: str) -> dict[str, Any]:
+    """``uavfire.evaluation.evaluate`` of a policy factory on the trial's held-out episodes."""
     summary, _ = evaluate(
         int(payload["scenario"]),
         factory,
@@ -241,20 +258,9 @@ def _run_ppo(payload: Mapping[str, Any], config, folder: Path) -> dict[str, Any]
         num_drones=config.num_drones,
         overrides=overrides,
         progress=False,
-        label=f"ppo {payload['config']} seed {payload['seed']}",
+        label=f"{label} seed {payload['seed']}",
     )
-    summary["sweep"] = {
-        "config": payload["config"],
-        "seed": int(payload["seed"]),
-        "learner": "ppo",
-        "train_episodes": int(last["episodes"]),
-        "selected_episode": int(last["episodes"]),
-        "train_wall_s": float(last["wall_s"]),
-        "eval_wall_s": time.perf_counter() - started,
-        "run_dir": str(folder),
-    }
-    write_json(Path(payload["eval_json"]), summary)
-    return flatten(summary)
+    return summary
 
 
 ACTOR_ALONE = "actor_alone"
@@ -279,16 +285,7 @@ def _evaluate_model(model: Path, config, payload: Mapping[str, Any]) -> dict[str
             max_steps=config.max_steps,
             selection=selection,
         )
-        summaries[selection], _ = evaluate(
-            scenario,
-            factory,
-            episodes=int(payload["eval_episodes"]),
-            seed=int(payload["eval_seed"]),
-            num_drones=config.num_drones,
-            overrides=overrides,
-            progress=False,
-            label=f"{payload['config']} seed {payload['seed']}",
-        )
+        summaries[selection] = _evaluate_policy(factory, overrides, config, payload, payload["config"])
     summary = summaries[None]
     if "actor" in summaries:
         alone = summaries["actor"]
