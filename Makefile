@@ -38,11 +38,13 @@ lock:
 
 # The suite runs on one pytest-xdist worker per core, a test file to a worker (a file's
 # module fixtures are built once, and the Ray tests of test_sweep.py never run side by side).
+# The files are handed out longest first (tests/conftest.py, SLOWEST_FILES) so that no worker
+# starts a long file while the other runs out of work; the slowest tests are listed at the end.
 PYTEST_WORKERS ?= auto
 
 test: setup
 	$(BIN)/ruff check uavfire tests
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
+	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15
 
 # The documentation site (Sphinx + MyST + furo), warnings as errors.  autosummary writes the
 # API pages into docs/generated/ on every build; they are removed first so that a module

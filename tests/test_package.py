@@ -422,3 +422,11 @@ def test_no_module_defines_a_name_twice():
         for path in sorted((REPO_ROOT / folder).rglob("*.py"))
     }
     assert {path: names for path, names in found.items() if names} == {}
+
+
+def test_the_suites_slowest_files_exist_and_run_first():
+    from tests.conftest import SLOWEST_FILES
+
+    assert [name for name in SLOWEST_FILES if not (REPO_ROOT / "tests" / name).is_file()] == []
+    makefile = (REPO_ROOT / "Makefile").read_text()
+    assert "--dist loadfile --no-loadscope-reorder" in makefile  # else xdist reorders by count
