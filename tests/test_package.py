@@ -425,8 +425,14 @@ def test_no_module_defines_a_name_twice():
 
 
 def test_the_suites_slowest_files_exist_and_run_first():
-    from tests.conftest import SLOWEST_FILES
+    from types import SimpleNamespace
+
+    from tests.conftest import SLOWEST_FILES, pytest_collection_modifyitems
 
     assert [name for name in SLOWEST_FILES if not (REPO_ROOT / "tests" / name).is_file()] == []
+    names = ["test_agents.py", SLOWEST_FILES[1], "test_zeta.py", SLOWEST_FILES[0], SLOWEST_FILES[1]]
+    items = [SimpleNamespace(path=Path("tests") / name, n=n) for n, name in enumerate(names)]
+    pytest_collection_modifyitems(items)
+    assert [item.n for item in items] == [3, 1, 4, 0, 2]  # listed files first, in list order; stable
     makefile = (REPO_ROOT / "Makefile").read_text()
     assert "--dist loadfile --no-loadscope-reorder" in makefile  # else xdist reorders by count
