@@ -25,7 +25,7 @@ import yaml
 from uavfire.cli import main
 from uavfire.errors import UserError
 from uavfire.sweep import stats
-from uavfire.sweep.jobs import run_payload, train_payload
+from uavfire.sweep.jobs import flatten, run_payload, train_payload
 from uavfire.sweep.results import (
     SUMMARY_METRICS,
     TEAM_METRICS,
@@ -223,6 +223,11 @@ def test_grid_parsing_and_one_line_errors():
         (lambda: make_spec({"train": {"seed": 3}}), "come from the sweep's grid"),
         (lambda: make_spec({"train": {"episodez": 3}}), "unknown config key"),
         (lambda: make_spec({"baselines": ["spiral"]}), "unknown baseline"),
+        (lambda: make_spec({"train_by_scenario": [3]}), "train_by_scenario: expected a mapping"),
+        (lambda: make_spec({"train_by_scenario": {9: {}}}), "9 is not a scenario"),
+        (lambda: make_spec({"train_by_scenario": {3: 5000}}), "train_by_scenario 3: expected a mapping"),
+        (lambda: make_spec({"train_by_scenario": {3: {"seed": 1}}}), "come from the sweep's grid"),
+        (lambda: make_spec({"train_by_scenario": {5: {"episodez": 3}}}), "train_by_scenario 5: unknown"),
     ):
         with pytest.raises(ValueError, match=message) as error:
             call()
@@ -244,6 +249,9 @@ def test_the_shipped_specs_validate():
     assert recipe.scenario == 2 and recipe.seed == 1
     assert (recipe.episodes, recipe.episodes_per_level) == (300, 60)
     assert team.baselines == ("untrained",)
+    # the warm-up of the scenarios whose random flights crash early is shortened (eval/warmup.py)
+    starts = {s: team.trial_config(s, "baseline", 0).learning_starts for s in team.scenarios}
+    assert starts == {1: 20_000, 2: 20_000, 3: 6_500, 4: 13_000, 5: 20_000, 6: 20_000}
     four = make_spec(load_spec(REPO / "eval" / "sweep-team4.yaml"))
     assert four.scenarios == (2, 6) and four.trial_config(6, "baseline", 0).num_drones == 4
     assert four.trial_config(6, "baseline", 0).replace(num_drones=2, seed=1, scenario=2) == recipe
@@ -251,6 +259,49 @@ def test_the_shipped_specs_validate():
     assert ppo.learner == "ppo" and ppo.ppo_settings().minutes == 6 and ppo.baselines == ()
     assert ppo.trial_config(6, "baseline", 0).env_overrides == recipe.env_overrides
     assert recipe.env_overrides == {"team_roles": True, "observe_role": True, "observe_coverage": True}
+
+
+def test_a_flag_sets_every_trials_value_over_the_specs_per_scenario_ones(tmp_path: Path):
+    import argparse
+
+    from uavfire.cli.sweep import add_arguments, resolve
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    path = REPO / "eval" / "sweep-team.yaml"
+    own = resolve(parser.parse_args(["--spec", str(path), "--out", str(tmp_path / "o")]))
+    assert own.trial_config(3, "baseline", 0).learning_starts == 6_500
+    assert own.trial_config(3, "baseline", 0).episodes == 300
+    flag = ["--learning-starts", "900", "--episodes", "20"]
+    both = resolve(parser.parse_args(["--spec", str(path), "--out", str(tmp_path / "o"), *flag]))
+    assert {both.trial_config(s, "baseline", 0).learning_starts for s in (2, 3, 4)} == {900}
+    assert both.trial_config(3, "baseline", 0).episodes == 20
+
+
+def test_the_warm_up_ends_where_its_rows_are_reached(tmp_path: Path, capsys):
+    from uavfire.models.config import TrainConfig
+    from uavfire.training.warmup import warmup_end
+
+    # two drones, 8-step episodes: the 12th row is the 6th step of episode 0, unless it crashed
+    config = TrainConfig(scenario=6, episodes=3, max_steps=8, learning_starts=12)
+    end = warmup_end(config)
+    assert (end.episode, end.rows, end.episodes_flown) == (0, 12, 1)
+    never = warmup_end(config.replace(learning_starts=10**6))
+    assert never.episode is None and never.episodes_flown == 3
+    assert 6 <= never.rows <= 3 * 8 * 2 and never.rows % 2 == 0
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({"scenarios": [6], "train": {"episodes": 2, "max_steps": 8}}))
+    assert main(["sweep", "--spec", str(spec), "--check-warmup"]) == 0
+    out = capsys.readouterr().out
+    assert "scenario 6: learning_starts 20000 rows: the warm-up outlasts all 2 episodes" in out
+    assert main(["sweep", "--spec", str(spec), "--check-warmup", "--learning-starts", "12"]) == 0
+    out = capsys.readouterr().out
+    assert "scenario 6: learning_starts 12 rows: the warm-up ends in episode 0 of 2" in out
+    assert main(["sweep", "--spec", str(spec), "--check-warmup", "--out", str(tmp_path / "o")]) == 2
+    assert main(["sweep", "--spec", str(spec)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "drop --out" in err[0] and "--out is required" in err[1]
+    assert not (tmp_path / "o").exists()
 
 
 def test_spec_file_errors(tmp_path: Path, capsys):
@@ -293,7 +344,27 @@ def test_an_interrupted_trial_resumes_from_its_checkpoint(tmp_path: Path):
     assert "best model: models/" in log and len(list((run / "figures").glob("*.png"))) == 4  # finish_run's
     summary = json.loads(Path(payload["eval_json"]).read_text())
     assert summary["episodes"] == 2 and summary["sweep"]["train_episodes"] == 2
+    assert summary["sweep"]["trained"] is True
     assert metrics["success_rate"] == summary["success_rate"]
+
+
+def test_a_trial_whose_warm_up_never_ends_says_so(tmp_path: Path):
+    # scenario 6's own learning_starts (train_by_scenario) outlasts the 2-episode schedule
+    from uavfire.cli.train import finish_run
+
+    data = {**load_spec(tiny_spec(tmp_path)), "seeds": [0], "configs": ["baseline"]}
+    spec = make_spec({**data, "train_by_scenario": {6: {"learning_starts": 10**6}}})
+    assert spec.trial_config(6, "baseline", 0).learning_starts == 10**6
+    payload = train_payload(spec, Job("train", 6, "baseline", 0), tmp_path / "sweep")
+    run_payload(payload, after_training=finish_run)
+    run = Path(payload["run_dir"])
+    assert "no gradient step: the random warm-up never ended" in (run / "train.log").read_text()
+    summary = json.loads(Path(payload["eval_json"]).read_text())
+    assert summary["sweep"]["trained"] is False
+    row = {"scenario": 6, "config": "baseline", "seed": 0, **flatten(summary)}
+    row.update(selected_episode=summary["sweep"]["selected_episode"], never_trained=1)
+    line = trials_table([row]).splitlines()[2]
+    assert line.startswith(f"| 6 | baseline | 0 | {summary['sweep']['selected_episode']} (never trained) |")
 
 
 def test_reselect_without_model_files_is_a_one_line_error(tmp_path: Path):

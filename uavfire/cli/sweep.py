@@ -5,8 +5,10 @@ Ray Tune trials, then write ``results.csv``, ``summary.csv``, ``results.md`` and
     uavfire sweep --spec eval/ablation.yaml --out results/sweep              # + the 6 × 10 ablated cells
     uavfire sweep --scenarios 6 --seeds 2 --configs baseline,no_discovery --episodes 200 --out runs/s6
     uavfire sweep --spec eval/sweep.yaml --out results/sweep --address auto  # on a running Ray cluster
+    uavfire sweep --spec eval/sweep-team.yaml --check-warmup              # where each warm-up ends
 
-Precedence: built-in defaults < ``--spec FILE.yaml`` < flags.  Rerunning the same command
+Precedence: built-in defaults < ``--spec FILE.yaml`` (its ``train``, then its
+``train_by_scenario``) < flags.  Rerunning the same command
 skips finished trials and resumes interrupted ones (``uavfire.sweep.runner``).
 """
 
@@ -45,8 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=out_folder_argument,
-        required=True,
-        help="sweep folder, new or empty or an earlier sweep's (rerun with it to resume)",
+        help="sweep folder, new or empty or an earlier sweep's (rerun with it to resume); required",
     )
     parser.add_argument(
         "--address", help="an existing Ray cluster: auto or ray://HOST:PORT (default: local Ray)"
@@ -58,6 +59,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-failures", type=int, help="retries of a failed trial (default 1)")
     parser.add_argument(
         "--no-baselines", action="store_true", help="skip the heuristic baselines' evaluation"
+    )
+    parser.add_argument(
+        "--check-warmup",
+        action="store_true",
+        help="train nothing: fly each scenario's random warm-up as its trials would and print the "
+        "episode where it ends (no --out)",
     )
 
 
@@ -78,7 +85,13 @@ def resolve(args: argparse.Namespace):
         value = getattr(args, flag)
         if value is not None:
             data[flag] = value
-    data["train"] = {**(data.get("train") or {}), **train_flag_values(args, TRAIN_FIELDS)}
+    flags = train_flag_values(args, TRAIN_FIELDS)
+    data["train"] = {**(data.get("train") or {}), **flags}
+    if flags and isinstance(data.get("train_by_scenario"), dict):  # a flag sets every trial's value
+        data["train_by_scenario"] = {
+            scenario: {k: v for k, v in own.items() if k not in flags} if isinstance(own, dict) else own
+            for scenario, own in data["train_by_scenario"].items()
+        }
     if args.no_baselines:
         data["baselines"] = []
     if args.num_cpus is not None and args.num_cpus < 1:
@@ -88,8 +101,25 @@ def resolve(args: argparse.Namespace):
     return make_spec(data)
 
 
+def check_warmup(spec) -> int:
+    """Print where each scenario's warm-up ends under ``spec`` (its first seed's trial)."""
+    from uavfire.sweep.spec import BASELINE_CONFIG
+    from uavfire.training.warmup import describe, warmup_end
+
+    for scenario in spec.scenarios:
+        config = spec.trial_config(scenario, BASELINE_CONFIG, spec.seeds[0])
+        print(describe(warmup_end(config, seed=spec.seeds[0]), config), flush=True)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     spec = resolve(args)
+    if args.check_warmup:
+        if args.out is not None:
+            raise UserError("--check-warmup trains nothing and writes no folder: drop --out")
+        return check_warmup(spec)
+    if args.out is None:
+        raise UserError("--out is required: the sweep folder (new, empty, or an earlier sweep's to resume)")
     check_fresh_folder(args.out, "--out", markers=("sweep.json",), command="uavfire sweep")
     try:
         import ray  # noqa: F401

@@ -173,6 +173,7 @@ def trained_episodes(folder: Path) -> tuple[int, float] | None:
 
 def _run_train(payload: Mapping[str, Any], after_training: Callable | None = None) -> dict[str, Any]:
     from uavfire.models.config import from_mapping
+    from uavfire.models.files import gradient_updates
     from uavfire.training.checkpoints import latest_checkpoint
     from uavfire.training.selection import BEST_MODEL, select_best
     from uavfire.training.trainer import Trainer
@@ -202,10 +203,13 @@ def _run_train(payload: Mapping[str, Any], after_training: Callable | None = Non
         # (models already measured are not run again)
         best = select_best(folder, config, progress=False, workers=1)  # a trial holds one core
         model, selected = folder / "models" / BEST_MODEL, int(best["episode"])
+    updates = gradient_updates(model)
 
     started = time.perf_counter()
     summary = _evaluate_model(model, config, payload)
     summary["sweep"] = _sweep_record(payload, folder, episodes, selected, wall, started)
+    if updates is not None:
+        summary["sweep"]["trained"] = updates > 0
     write_json(out_json, summary)
     return flatten(summary)
 

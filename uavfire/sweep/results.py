@@ -93,6 +93,8 @@ def collect(out: str | Path) -> list[dict[str, Any]]:
         extra = summary.get("sweep", {})
         for key in ("train_episodes", "selected_episode", "train_wall_s", "eval_wall_s"):
             row[key] = extra.get(key)
+        if extra.get("trained") is False:  # recorded since sweeps check it; absent: not known
+            row["never_trained"] = 1
         rows.append(row)
     rows.sort(key=lambda r: (r["scenario"], CONFIGS.index(r["config"]), r["seed"]))
     return rows
@@ -360,7 +362,7 @@ def trials_table(rows: list[dict[str, Any]]) -> str:
                 row["scenario"],
                 row["config"],
                 row["seed"],
-                row.get("selected_episode") if _finite(row.get("selected_episode")) else "–",
+                _chosen(row),
                 100 * float(row["success_rate"]),
                 crashes,
                 float(row["fires_seen_mean"]),
@@ -371,6 +373,14 @@ def trials_table(rows: list[dict[str, Any]]) -> str:
             + (f" {_trial_alone(row)} |" if alone else "")
         )
     return "\n".join(lines) + "\n"
+
+
+def _chosen(row: dict[str, Any]) -> str:
+    """The episode of a trial's delivered model, flagged when it took no gradient step."""
+    episode = row.get("selected_episode")
+    text = str(int(float(episode))) if _finite(episode) else "–"
+    never = _finite(row.get("never_trained")) and float(row["never_trained"]) > 0
+    return text + (" (never trained)" if never else "")
 
 
 def _trial_alone(row: dict[str, Any]) -> str:

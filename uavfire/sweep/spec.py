@@ -39,6 +39,7 @@ SPEC_KEYS = (
     "configs",
     "train_config",
     "train",
+    "train_by_scenario",
     "eval_episodes",
     "eval_seed",
     "baselines",
@@ -141,6 +142,31 @@ def fill_template(template: str, scenario: int) -> str:
     return template.replace("{scenario}", str(int(scenario)))
 
 
+def check_train_by_scenario(value: Any) -> dict[int, dict[str, Any]]:
+    """``train_by_scenario`` validated: scenario number (1…7) → mapping of ``TrainConfig``
+    fields other than the grid's; ``ValueError`` with a one-line message otherwise."""
+    from uavfire.models.config import from_mapping
+
+    if not isinstance(value, dict):
+        raise ValueError(f"train_by_scenario: expected a mapping of scenario → fields, got {value!r}")
+    checked = {}
+    for key, fields in value.items():
+        scenario = int(key) if isinstance(key, str) and key.isdigit() else key
+        if isinstance(scenario, bool) or scenario not in ALLOWED_SCENARIOS:
+            raise ValueError(f"train_by_scenario: {key!r} is not a scenario (1..7)")
+        if not isinstance(fields, dict):
+            raise ValueError(f"train_by_scenario {scenario}: expected a mapping of fields, got {fields!r}")
+        grid = sorted({"scenario", "seed"} & set(fields))
+        if grid:
+            raise ValueError(f"train_by_scenario {scenario}: {grid} come from the sweep's grid")
+        try:
+            from_mapping(dict(fields))
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"train_by_scenario {scenario}: {error}") from None
+        checked[scenario] = dict(fields)
+    return checked
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """One sweep: the grid, the training schedule and the evaluation."""
@@ -153,6 +179,10 @@ class SweepSpec:
     ``train/scenario{scenario}.yaml``); None: the ``TrainConfig`` defaults."""
     train: dict[str, Any] = field(default_factory=dict)
     """``TrainConfig`` overrides applied to every trial (``episodes``, ``max_steps``, …)."""
+    train_by_scenario: dict[int, dict[str, Any]] = field(default_factory=dict)
+    """``TrainConfig`` overrides of one scenario's trials, over ``train`` (a scenario whose
+    random warm-up crashes early needs fewer ``learning_starts`` rows to start learning
+    within a short schedule); scenarios outside the grid are ignored."""
     eval_episodes: int = 500
     eval_seed: int = 1000
     """Evaluation episode k is reset with seed ``eval_seed + k`` (as ``uavfire eval --seed``)."""
@@ -180,6 +210,7 @@ class SweepSpec:
         if grid:
             raise ValueError(f"train: {grid} come from the sweep's grid (scenarios, seeds), not train:")
         object.__setattr__(self, "train", dict(self.train))
+        object.__setattr__(self, "train_by_scenario", check_train_by_scenario(self.train_by_scenario))
         for name in ("eval_episodes", "max_failures", "eval_seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
@@ -231,12 +262,14 @@ class SweepSpec:
         return None if self.train_config is None else Path(fill_template(self.train_config, scenario))
 
     def trial_config(self, scenario: int, config: str, seed: int):
-        """The ``TrainConfig`` of one trial: the scenario's file (if any) < ``train`` < the grid."""
+        """The ``TrainConfig`` of one trial: the scenario's file (if any) < ``train`` <
+        ``train_by_scenario`` < the grid."""
         from uavfire.models.config import TrainConfig, from_mapping, load_yaml
 
         path = self.train_config_path(scenario)
         base = load_yaml(path) if path is not None else TrainConfig()
-        overrides = {"video": False, **self.train, "scenario": scenario, "seed": seed}
+        own = self.train_by_scenario.get(int(scenario), {})
+        overrides = {"video": False, **self.train, **own, "scenario": scenario, "seed": seed}
         try:
             merged = from_mapping(overrides, base)
         except (TypeError, ValueError) as error:

@@ -225,6 +225,15 @@ class Trainer:
             raise RuntimeError(f"training stopped early after {env.episodes_completed} episodes")
         self.wall_time_s = time.perf_counter() - started
         log.info("trained %d episodes in %.0f s", c.episodes, self.wall_time_s)
+        if getattr(model, "_n_updates", None) == 0:
+            log.warning(
+                "no gradient step: the random warm-up never ended (%d rows collected < learning_starts "
+                "%d in %d episodes); the models are the initialised network — lower learning_starts "
+                "or train more episodes",
+                model.num_timesteps,
+                model.learning_starts,
+                c.episodes,
+            )
 
     # -------------------------------------------------------------- per episode
     def _log_tensorboard(self, model: Any, row: dict[str, Any]) -> None:
