@@ -142,6 +142,13 @@ def fill_template(template: str, scenario: int) -> str:
     return template.replace("{scenario}", str(int(scenario)))
 
 
+def check_no_grid_fields(fields: dict[str, Any], what: str) -> None:
+    """``ValueError`` when ``fields`` (``TrainConfig`` overrides) set what the grid sets."""
+    grid = sorted({"scenario", "seed"} & set(fields))
+    if grid:
+        raise ValueError(f"{what}: {grid} come from the sweep's grid (scenarios, seeds), not {what}")
+
+
 def check_train_by_scenario(value: Any) -> dict[int, dict[str, Any]]:
     """``train_by_scenario`` validated: scenario number (1…7) → mapping of ``TrainConfig``
     fields other than the grid's; ``ValueError`` with a one-line message otherwise."""
@@ -156,9 +163,7 @@ def check_train_by_scenario(value: Any) -> dict[int, dict[str, Any]]:
             raise ValueError(f"train_by_scenario: {key!r} is not a scenario (1..7)")
         if not isinstance(fields, dict):
             raise ValueError(f"train_by_scenario {scenario}: expected a mapping of fields, got {fields!r}")
-        grid = sorted({"scenario", "seed"} & set(fields))
-        if grid:
-            raise ValueError(f"train_by_scenario {scenario}: {grid} come from the sweep's grid")
+        check_no_grid_fields(fields, f"train_by_scenario {scenario}")
         try:
             from_mapping(dict(fields))
         except (TypeError, ValueError) as error:
@@ -206,9 +211,7 @@ class SweepSpec:
         object.__setattr__(self, "configs", parse_configs(list(self.configs)))
         if not isinstance(self.train, dict):
             raise ValueError(f"train: expected a mapping of TrainConfig fields, got {self.train!r}")
-        grid = sorted({"scenario", "seed"} & set(self.train))
-        if grid:
-            raise ValueError(f"train: {grid} come from the sweep's grid (scenarios, seeds), not train:")
+        check_no_grid_fields(self.train, "train")
         object.__setattr__(self, "train", dict(self.train))
         object.__setattr__(self, "train_by_scenario", check_train_by_scenario(self.train_by_scenario))
         for name in ("eval_episodes", "max_failures", "eval_seed"):
